@@ -1,0 +1,5 @@
+//! nuPlan log databases: plain data model and the SQLite reader.
+
+pub mod model;
+
+pub use model::*;

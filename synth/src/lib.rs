@@ -1,0 +1,1 @@
+//! carp-synth: nuPlan-format logs and maps, generated.
