@@ -129,7 +129,9 @@ impl FeatureConfig {
             ("raster_cell_m", self.raster_cell_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("feature config: `{name}` must be a positive number, got {v}"));
+                return Err(format!(
+                    "feature config: `{name}` must be a positive number, got {v}"
+                ));
             }
         }
         if self.history_step_rows() as f64 * 0.05 - self.history_step_s > 1e-9
@@ -141,7 +143,9 @@ impl FeatureConfig {
             return Err("feature config: `knn_agents` exceeds `num_agents`".into());
         }
         if self.knn_map > self.num_map_lanes + self.num_map_polygons {
-            return Err("feature config: `knn_map` exceeds `num_map_lanes + num_map_polygons`".into());
+            return Err(
+                "feature config: `knn_map` exceeds `num_map_lanes + num_map_polygons`".into(),
+            );
         }
         if self.knn_route_points > self.route_points {
             return Err("feature config: `knn_route_points` exceeds `route_points`".into());

@@ -54,6 +54,15 @@ pub enum IngestError {
     /// A YAML filter or config file is malformed.
     #[error("{path}: {message}")]
     Config { path: PathBuf, message: String },
+    /// An MCAP recording is corrupt, truncated or breaks the carp topic convention; names the
+    /// topic (empty for file-level records) and the 0-based message index within that topic.
+    #[error("{path}: mcap{}{}: {message}", if topic.is_empty() { String::new() } else { format!(" topic `{topic}`") }, index.map(|i| format!(" message {i}")).unwrap_or_default())]
+    Mcap {
+        path: PathBuf,
+        topic: String,
+        index: Option<u64>,
+        message: String,
+    },
 }
 
 impl IngestError {
@@ -69,6 +78,7 @@ impl IngestError {
             IngestError::Geometry { .. } => "geometry",
             IngestError::Arrow { .. } => "arrow",
             IngestError::Config { .. } => "config",
+            IngestError::Mcap { .. } => "mcap",
         }
     }
 }

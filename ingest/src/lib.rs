@@ -6,6 +6,7 @@
 //! - [`mappack`]: the compiled per-location map pack (Arrow IPC) later stages load instead of GPKGs.
 //! - [`index`]: the devkit-style scenario index with YAML filters.
 //! - [`proj`]: WGS84 <-> UTM.
+//! - [`mcap`]: MCAP export (Foxglove) and ingest of carp-convention recordings.
 
 pub mod error;
 pub mod gpkg;
@@ -13,6 +14,7 @@ pub mod index;
 pub mod log;
 pub mod map;
 pub mod mappack;
+pub mod mcap;
 pub mod proj;
 pub mod token;
 

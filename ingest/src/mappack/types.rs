@@ -1,7 +1,4 @@
-//! The compiled map pack of one location (SPEC §3): every map element with a dense u32 id,
-//! polylines resampled to N_p points in a location frame (UTM minus `origin`, f32), the lane
-//! graph in id space, and the drivable-area raster. Written once by `carp ingest` as
-//! `CACHE/maps/<location>.arrow` so later stages never reparse a GeoPackage.
+//! Plain map-pack types: elements, kinds, raster, pack.
 
 /// Kind of a map-pack element; also the `category` channel of map points.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -1,6 +1,16 @@
 //! The scenario index: one row per sample, enumerated the way the devkit does (§3.1), with
 //! YAML filters, written as an Arrow table (`CACHE/index.arrow`).
 
+pub mod arrow_io;
+pub mod builder;
+pub mod discover;
+pub mod filter;
+
+pub use arrow_io::{index_schema, read_index, write_index};
+pub use builder::{IndexReport, SkippedLog, build_index, candidates};
+pub use discover::{find_log_dbs, find_log_files};
+pub use filter::{ScenarioFilter, TotalLimit, UNKNOWN_TYPE};
+
 /// One sample of the index.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct IndexRow {

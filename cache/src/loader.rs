@@ -1,0 +1,871 @@
+//! The streaming loader: opens a cache from its manifest, memory-maps shards, shuffles shard
+//! order and rows within a shard from (seed, epoch), and prefetches SPEC §4 [`Batch`]es on a
+//! background thread through a bounded channel (memory ≈ prefetch × batch + one shard).
+//!
+//! When shuffling, consecutive samples are drawn (seeded) from a window of
+//! [`SHUFFLE_WINDOW`] open shards, so one batch mixes several logs.
+//!
+//! Expansion of stored columns (deterministic, documented here):
+//! - agent/ego channels: x, y, cos h, sin h, vx, vy, length, width, t, category with
+//!   t = (i − H) · history_step_s for history frame i; the ego gets [`EGO_LENGTH_M`] ×
+//!   [`EGO_WIDTH_M`] and category [`EGO_CATEGORY`]; static objects have zero velocity, t = 0;
+//!   every channel of an invalid slot is 0.
+//! - map points: pack polylines (location frame) moved into the anchor frame,
+//!   p' = R(−θ)(p − a); the heading of point k is the direction of segment k → k+1 (the last
+//!   point uses the previous segment); speed limit in m/s (0 if none), category = element kind,
+//!   traffic light = the sample's status (lanes) or 3 = unknown (polygons), on-route, valid = 1.
+//! - route points: x, y, cos h, sin h from the stored route, speed limit and category of the
+//!   route's first element (0 if none), traffic light 3, on-route 1, valid 1.
+//! - KNN indices: `u16::MAX` padding becomes index 0 with mask false.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::thread::JoinHandle;
+
+use carp_features::Sample;
+use carp_features::sample::NO_ELEMENT;
+use carp_ingest::mappack::MapPack;
+use rayon::prelude::*;
+
+use crate::batch::{Batch, D_A, D_M, Dims, EGO_CATEGORY};
+use crate::encode::decode_batch;
+use crate::error::{CacheError, Result};
+use crate::manifest::Manifest;
+use crate::rng::Rng;
+use crate::schema::Layout;
+use crate::shard::{map_file, read_ipc};
+
+/// Ego length used in the ego's agent channels (nuPlan Pacifica, devkit vehicle parameters).
+pub const EGO_LENGTH_M: f32 = 5.176;
+/// Ego width used in the ego's agent channels (nuPlan Pacifica).
+pub const EGO_WIDTH_M: f32 = 2.297;
+/// Traffic-light value of polygons and route points (`TrafficLightStatus::Unknown`).
+pub const TL_UNKNOWN: f32 = 3.0;
+
+/// Options of [`Loader::open`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LoaderOptions {
+    /// Samples per batch.
+    pub batch_size: usize,
+    /// Shuffle seed.
+    pub seed: u64,
+    /// Shuffle shard order and rows within shards.
+    pub shuffle: bool,
+    /// Batches buffered ahead by the background thread (≥ 1).
+    pub prefetch: usize,
+    /// Drop the last incomplete batch of an epoch.
+    pub drop_last: bool,
+    /// Epoch used by [`Loader::iter`]; the shuffle depends on it.
+    pub epoch: u64,
+}
+
+impl Default for LoaderOptions {
+    fn default() -> Self {
+        Self {
+            batch_size: 64,
+            seed: 0,
+            shuffle: true,
+            prefetch: 4,
+            drop_last: false,
+            epoch: 0,
+        }
+    }
+}
+
+/// One map element's geometry in the location frame, with per-point unit headings.
+#[derive(Debug, Clone)]
+struct ElementGeom {
+    lane_like: bool,
+    category: f32,
+    speed: f32,
+    /// centre, left, right (left/right empty for polygons); points as (x, y, cos, sin).
+    lines: [Vec<[f32; 4]>; 3],
+}
+
+/// The map pack of one location, prepared for gathering.
+#[derive(Debug, Clone)]
+pub struct PackGeometry {
+    elements: Vec<ElementGeom>,
+}
+
+/// Points (x, y) with the unit direction of each point's segment.
+fn with_headings(pts: &[[f32; 2]]) -> Vec<[f32; 4]> {
+    let n = pts.len();
+    (0..n)
+        .map(|k| {
+            let (a, b) = if n < 2 {
+                (pts[k], pts[k])
+            } else if k + 1 < n {
+                (pts[k], pts[k + 1])
+            } else {
+                (pts[k - 1], pts[k])
+            };
+            let (dx, dy) = ((b[0] - a[0]) as f64, (b[1] - a[1]) as f64);
+            let len = (dx * dx + dy * dy).sqrt();
+            let (c, s) = if len > 0.0 {
+                (dx / len, dy / len)
+            } else {
+                (1.0, 0.0)
+            };
+            [pts[k][0], pts[k][1], c as f32, s as f32]
+        })
+        .collect()
+}
+
+impl PackGeometry {
+    /// Prepares a pack (headings computed once per element).
+    pub fn new(pack: &MapPack) -> Self {
+        Self {
+            elements: pack
+                .elements
+                .iter()
+                .map(|e| ElementGeom {
+                    lane_like: e.kind.is_lane_like(),
+                    category: e.kind as u8 as f32,
+                    speed: e.speed_limit_mps.unwrap_or(0.0),
+                    lines: [
+                        with_headings(&e.center),
+                        with_headings(&e.left),
+                        with_headings(&e.right),
+                    ],
+                })
+                .collect(),
+        }
+    }
+
+    /// Number of elements (ids must be below it).
+    pub fn len(&self) -> usize {
+        self.elements.len()
+    }
+
+    /// True when the pack has no elements.
+    pub fn is_empty(&self) -> bool {
+        self.elements.is_empty()
+    }
+}
+
+/// The anchor-frame transform of one sample.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    ax: f64,
+    ay: f64,
+    c: f64,
+    s: f64,
+}
+
+impl Frame {
+    fn new(anchor: [f64; 3]) -> Self {
+        Self {
+            ax: anchor[0],
+            ay: anchor[1],
+            c: anchor[2].cos(),
+            s: anchor[2].sin(),
+        }
+    }
+
+    /// Location-frame point + unit direction → anchor-frame (x, y, cos, sin).
+    fn point(&self, p: &[f32; 4]) -> [f32; 4] {
+        let (dx, dy) = (p[0] as f64 - self.ax, p[1] as f64 - self.ay);
+        let (hc, hs) = (p[2] as f64, p[3] as f64);
+        [
+            (self.c * dx + self.s * dy) as f32,
+            (-self.s * dx + self.c * dy) as f32,
+            (hc * self.c + hs * self.s) as f32,
+            (hs * self.c - hc * self.s) as f32,
+        ]
+    }
+}
+
+/// The expanded tensors of one sample (one slice of each [`Batch`] field).
+#[derive(Debug, Default)]
+struct Expanded {
+    ego_history: Vec<f32>,
+    agents: Vec<f32>,
+    static_objects: Vec<f32>,
+    map_lanes: Vec<f32>,
+    map_lanes_mask: Vec<bool>,
+    map_polygons: Vec<f32>,
+    map_polygons_mask: Vec<bool>,
+    routes: Vec<f32>,
+    knn_agents: Vec<i64>,
+    knn_agents_mask: Vec<bool>,
+    knn_map: Vec<i64>,
+    knn_map_mask: Vec<bool>,
+}
+
+/// Agent channels of a stored pose (x, y, h, vx, vy).
+#[allow(clippy::too_many_arguments)]
+fn agent_channels(
+    out: &mut Vec<f32>,
+    valid: bool,
+    p: &[f32],
+    len: f32,
+    wid: f32,
+    t: f32,
+    cat: f32,
+) {
+    if !valid {
+        out.extend([0.0; D_A]);
+        return;
+    }
+    let h = p[2] as f64;
+    out.extend([
+        p[0],
+        p[1],
+        h.cos() as f32,
+        h.sin() as f32,
+        p[3],
+        p[4],
+        len,
+        wid,
+        t,
+        cat,
+    ]);
+}
+
+/// Where a gather error points: shard file and row.
+struct RowRef<'a> {
+    path: &'a Path,
+    row: usize,
+}
+
+impl RowRef<'_> {
+    fn err(&self, column: &str, message: String) -> CacheError {
+        CacheError::Decode {
+            path: self.path.to_path_buf(),
+            row: self.row,
+            column: column.to_string(),
+            message,
+        }
+    }
+}
+
+/// Expands one sample into SPEC §4 tensors (see the module doc for the rules).
+fn expand(
+    s: &Sample,
+    d: &Dims,
+    step_s: f64,
+    pack: &PackGeometry,
+    at: &RowRef<'_>,
+) -> Result<Expanded> {
+    let mut x = Expanded::default();
+    let h = d.h1 as f64 - 1.0;
+    let t_of = |i: usize| ((i as f64 - h) * step_s) as f32;
+    for i in 0..d.h1 {
+        let p = &s.ego_history[i * 5..i * 5 + 5];
+        agent_channels(
+            &mut x.ego_history,
+            s.ego_history_valid[i],
+            p,
+            EGO_LENGTH_M,
+            EGO_WIDTH_M,
+            t_of(i),
+            EGO_CATEGORY,
+        );
+    }
+    for a in 0..d.n {
+        let (len, wid) = (s.agents_size[a * 2], s.agents_size[a * 2 + 1]);
+        let cat = s.agents_category[a] as f32;
+        for i in 0..d.h1 {
+            let k = a * d.h1 + i;
+            agent_channels(
+                &mut x.agents,
+                s.agents_history_valid[k],
+                &s.agents_history[k * 5..k * 5 + 5],
+                len,
+                wid,
+                t_of(i),
+                cat,
+            );
+        }
+    }
+    for o in 0..d.s {
+        let p = &s.static_objects[o * 5..o * 5 + 5];
+        if s.static_valid[o] {
+            let hh = p[2] as f64;
+            x.static_objects.extend([
+                p[0],
+                p[1],
+                hh.cos() as f32,
+                hh.sin() as f32,
+                0.0,
+                0.0,
+                p[3],
+                p[4],
+                0.0,
+                s.static_category[o] as f32,
+            ]);
+        } else {
+            x.static_objects.extend([0.0; D_A]);
+        }
+    }
+    let frame = Frame::new(s.id.anchor);
+    let element = |id: u32, column: &str, lane: bool| -> Result<&ElementGeom> {
+        let e = pack.elements.get(id as usize).ok_or_else(|| {
+            at.err(
+                column,
+                format!(
+                    "map id {id} is not below the pack's {} elements",
+                    pack.len()
+                ),
+            )
+        })?;
+        if e.lane_like != lane {
+            return Err(at.err(
+                column,
+                format!("map id {id} has the wrong kind for this column"),
+            ));
+        }
+        Ok(e)
+    };
+    let push_line =
+        |out: &mut Vec<f32>, line: &[[f32; 4]], tail: [f32; 5], column: &str| -> Result<()> {
+            if line.len() != d.np {
+                return Err(at.err(
+                    column,
+                    format!("element has {} points, expected {}", line.len(), d.np),
+                ));
+            }
+            for p in line {
+                let q = frame.point(p);
+                out.extend(q);
+                out.extend(tail);
+            }
+            Ok(())
+        };
+    for m in 0..d.m {
+        let id = s.map_lane_ids[m];
+        if id == NO_ELEMENT {
+            x.map_lanes.extend(std::iter::repeat_n(0.0, 3 * d.np * D_M));
+            x.map_lanes_mask.push(false);
+            continue;
+        }
+        let e = element(id, crate::schema::col::MAP_LANE_IDS, true)?;
+        let tail = [
+            e.speed,
+            e.category,
+            s.map_lane_traffic_light[m] as f32,
+            s.map_lane_on_route[m] as u8 as f32,
+            1.0,
+        ];
+        for line in &e.lines {
+            push_line(
+                &mut x.map_lanes,
+                line,
+                tail,
+                crate::schema::col::MAP_LANE_IDS,
+            )?;
+        }
+        x.map_lanes_mask.push(true);
+    }
+    for p in 0..d.p {
+        let id = s.map_polygon_ids[p];
+        if id == NO_ELEMENT {
+            x.map_polygons.extend(std::iter::repeat_n(0.0, d.np * D_M));
+            x.map_polygons_mask.push(false);
+            continue;
+        }
+        let e = element(id, crate::schema::col::MAP_POLYGON_IDS, false)?;
+        let tail = [e.speed, e.category, TL_UNKNOWN, 0.0, 1.0];
+        push_line(
+            &mut x.map_polygons,
+            &e.lines[0],
+            tail,
+            crate::schema::col::MAP_POLYGON_IDS,
+        )?;
+        x.map_polygons_mask.push(true);
+    }
+    let e_per = s.route_element_ids.len() / d.l.max(1);
+    for r in 0..d.l {
+        let first = s.route_element_ids[r * e_per..(r + 1) * e_per]
+            .first()
+            .copied()
+            .filter(|&id| id != NO_ELEMENT)
+            .and_then(|id| pack.elements.get(id as usize));
+        let (speed, cat) = first.map(|e| (e.speed, e.category)).unwrap_or((0.0, 0.0));
+        for k in 0..d.r {
+            let i = r * d.r + k;
+            if s.routes_point_valid[i] {
+                let hh = s.routes[i * 3 + 2] as f64;
+                x.routes.extend([
+                    s.routes[i * 3],
+                    s.routes[i * 3 + 1],
+                    hh.cos() as f32,
+                    hh.sin() as f32,
+                    speed,
+                    cat,
+                    TL_UNKNOWN,
+                    1.0,
+                    1.0,
+                ]);
+            } else {
+                x.routes.extend([0.0; D_M]);
+            }
+        }
+    }
+    for &k in &s.knn_agents {
+        x.knn_agents.push(if k == u16::MAX { 0 } else { k as i64 });
+        x.knn_agents_mask.push(k != u16::MAX);
+    }
+    for &k in &s.knn_map {
+        x.knn_map.push(if k == u16::MAX { 0 } else { k as i64 });
+        x.knn_map_mask.push(k != u16::MAX);
+    }
+    Ok(x)
+}
+
+/// A sample located in the cache: shard file and row.
+struct Located {
+    sample: Sample,
+    path: Arc<PathBuf>,
+    row: usize,
+}
+
+/// Assembles a batch from decoded samples.
+fn assemble_batch(
+    items: &[Located],
+    d: &Dims,
+    step_s: f64,
+    packs: &BTreeMap<String, Arc<PackGeometry>>,
+) -> Result<Batch> {
+    let expanded: Vec<Expanded> = items
+        .par_iter()
+        .map(|it| {
+            let at = RowRef {
+                path: it.path.as_path(),
+                row: it.row,
+            };
+            let pack = packs.get(&it.sample.id.location).ok_or_else(|| {
+                at.err(
+                    crate::schema::col::LOCATION,
+                    format!("no map pack for location `{}`", it.sample.id.location),
+                )
+            })?;
+            expand(&it.sample, d, step_s, pack, &at)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut b = Batch {
+        size: items.len(),
+        ..Default::default()
+    };
+    for (it, x) in items.iter().zip(expanded) {
+        let s = &it.sample;
+        b.tokens.push(s.id.token.clone());
+        b.locations.push(s.id.location.clone());
+        b.anchor.extend(s.id.anchor);
+        b.ego_history.extend(x.ego_history);
+        b.ego_history_mask.extend(&s.ego_history_valid);
+        b.ego_future.extend(&s.ego_future);
+        b.ego_future_mask.extend(&s.ego_future_valid);
+        b.ego_future_eval.extend(&s.ego_future_eval);
+        b.ego_future_eval_mask.extend(&s.ego_future_eval_valid);
+        b.agents.extend(x.agents);
+        b.agents_mask.extend(&s.agents_history_valid);
+        b.agents_future.extend(&s.agents_future);
+        b.agents_future_mask.extend(&s.agents_future_valid);
+        b.static_objects.extend(x.static_objects);
+        b.static_mask.extend(&s.static_valid);
+        b.map_lanes.extend(x.map_lanes);
+        b.map_lanes_mask.extend(x.map_lanes_mask);
+        b.map_polygons.extend(x.map_polygons);
+        b.map_polygons_mask.extend(x.map_polygons_mask);
+        b.routes.extend(x.routes);
+        b.routes_point_mask.extend(&s.routes_point_valid);
+        b.routes_mask.extend(&s.routes_valid);
+        b.mode_lat.push(s.mode_lat as i64);
+        b.mode_lon.push(s.mode_lon as i64);
+        b.mode.push(s.mode as i64);
+        b.knn_agents.extend(x.knn_agents);
+        b.knn_agents_mask.extend(x.knn_agents_mask);
+        b.knn_map.extend(x.knn_map);
+        b.knn_map_mask.extend(x.knn_map_mask);
+    }
+    Ok(b)
+}
+
+/// Fisher–Yates permutation of 0..n from a seed.
+pub fn permutation(n: usize, seed: u64) -> Vec<usize> {
+    let mut v: Vec<usize> = (0..n).collect();
+    let mut rng = Rng::new(seed);
+    for i in (1..n).rev() {
+        let j = rng.below(i + 1);
+        v.swap(i, j);
+    }
+    v
+}
+
+fn mix(a: u64, b: u64) -> u64 {
+    Rng::new(a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15)).next_u64()
+}
+
+/// An opened cache.
+pub struct Loader {
+    dir: PathBuf,
+    manifest: Arc<Manifest>,
+    packs: Arc<BTreeMap<String, Arc<PackGeometry>>>,
+    opts: LoaderOptions,
+}
+
+impl Loader {
+    /// Opens a cache: reads `manifest.json` only (no directory walk), checks versions and
+    /// loads each map pack listed there once.
+    pub fn open(cache_dir: &Path, opts: LoaderOptions) -> Result<Self> {
+        let manifest = Manifest::read(cache_dir)?;
+        let mut packs = BTreeMap::new();
+        for m in &manifest.maps {
+            let pack = crate::source::read_pack(&cache_dir.join(&m.file))?;
+            packs.insert(m.location.clone(), pack);
+        }
+        Self::with_manifest(cache_dir, manifest, packs, opts)
+    }
+
+    /// Opens a cache with map packs supplied by the caller (tests, or packs already in memory).
+    pub fn open_with_packs(
+        cache_dir: &Path,
+        opts: LoaderOptions,
+        packs: BTreeMap<String, MapPack>,
+    ) -> Result<Self> {
+        let manifest = Manifest::read(cache_dir)?;
+        Self::with_manifest(cache_dir, manifest, packs, opts)
+    }
+
+    fn with_manifest(
+        cache_dir: &Path,
+        manifest: Manifest,
+        packs: BTreeMap<String, MapPack>,
+        opts: LoaderOptions,
+    ) -> Result<Self> {
+        let problems = manifest.version_problems();
+        if !problems.is_empty() {
+            return Err(CacheError::Stale {
+                path: cache_dir.to_path_buf(),
+                differences: problems,
+            });
+        }
+        if opts.batch_size == 0 {
+            return Err(CacheError::Options("batch_size must be > 0".into()));
+        }
+        let packs = packs
+            .into_iter()
+            .map(|(k, p)| (k, Arc::new(PackGeometry::new(&p))))
+            .collect();
+        Ok(Self {
+            dir: cache_dir.to_path_buf(),
+            manifest: Arc::new(manifest),
+            packs: Arc::new(packs),
+            opts,
+        })
+    }
+
+    /// A loader over the shards for which `keep` is true (e.g. a train/validation split by log
+    /// ordinal); map packs are shared, nothing is re-read.
+    pub fn subset(&self, keep: impl Fn(&crate::manifest::ShardEntry) -> bool) -> Self {
+        let mut m = (*self.manifest).clone();
+        m.shards.retain(|s| keep(s));
+        m.samples = m.shards.iter().map(|s| s.rows).sum();
+        Self {
+            dir: self.dir.clone(),
+            manifest: Arc::new(m),
+            packs: Arc::clone(&self.packs),
+            opts: self.opts,
+        }
+    }
+
+    /// The manifest.
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
+    }
+
+    /// Tensor dims of the cache.
+    pub fn dims(&self) -> Dims {
+        Dims::from_config(&self.manifest.identity.feature_config)
+    }
+
+    /// Samples in the cache.
+    pub fn len(&self) -> u64 {
+        self.manifest.samples
+    }
+
+    /// True for an empty cache.
+    pub fn is_empty(&self) -> bool {
+        self.manifest.samples == 0
+    }
+
+    /// Batches one epoch yields.
+    pub fn batches_per_epoch(&self) -> usize {
+        let (n, b) = (self.manifest.samples as usize, self.opts.batch_size);
+        if self.opts.drop_last {
+            n / b
+        } else {
+            n.div_ceil(b)
+        }
+    }
+
+    /// The (shard index, row) visiting order of an epoch.
+    pub fn order(&self, epoch: u64) -> Vec<(usize, Vec<usize>)> {
+        let shards = &self.manifest.shards;
+        let base = mix(self.opts.seed, epoch);
+        let shard_order: Vec<usize> = if self.opts.shuffle {
+            permutation(shards.len(), base)
+        } else {
+            (0..shards.len()).collect()
+        };
+        shard_order
+            .into_iter()
+            .map(|i| {
+                let n = shards[i].rows as usize;
+                let rows = if self.opts.shuffle {
+                    permutation(n, mix(base, i as u64 + 1))
+                } else {
+                    (0..n).collect()
+                };
+                (i, rows)
+            })
+            .collect()
+    }
+
+    /// Batches of the epoch in `LoaderOptions::epoch`.
+    pub fn iter(&self) -> BatchIter {
+        self.iter_epoch(self.opts.epoch)
+    }
+
+    /// Batches of one epoch, produced on a background thread.
+    pub fn iter_epoch(&self, epoch: u64) -> BatchIter {
+        let (tx, rx) = sync_channel(self.opts.prefetch.max(1));
+        let order = self.order(epoch);
+        let producer = Producer {
+            dir: self.dir.clone(),
+            manifest: Arc::clone(&self.manifest),
+            packs: Arc::clone(&self.packs),
+            opts: self.opts,
+        };
+        let draw_seed = mix(mix(self.opts.seed, epoch), 0xD1A5);
+        let handle = std::thread::spawn(move || Arc::new(producer).run(order, draw_seed, tx));
+        BatchIter {
+            rx,
+            handle: Some(handle),
+        }
+    }
+}
+
+struct Producer {
+    dir: PathBuf,
+    manifest: Arc<Manifest>,
+    packs: Arc<BTreeMap<String, Arc<PackGeometry>>>,
+    opts: LoaderOptions,
+}
+
+impl Producer {
+    /// Maps a shard and reads its record batches; rows are decoded one at a time when drawn.
+    fn read_shard(&self, i: usize, rows: Vec<usize>) -> Result<OpenShard> {
+        let entry = &self.manifest.shards[i];
+        let path = self.dir.join(&entry.file);
+        let map = map_file(&path)?;
+        if map.len() as u64 != entry.bytes {
+            return Err(CacheError::io(
+                &path,
+                format!(
+                    "size {} differs from the manifest's {}",
+                    map.len(),
+                    entry.bytes
+                ),
+            ));
+        }
+        let batches = read_ipc(&map, &path)?;
+        let mut starts = Vec::with_capacity(batches.len());
+        let mut n = 0usize;
+        for b in &batches {
+            starts.push(n);
+            n += b.num_rows();
+        }
+        if n as u64 != entry.rows {
+            return Err(CacheError::Decode {
+                path: path.clone(),
+                row: n,
+                column: "*".into(),
+                message: format!("{n} rows, the manifest says {}", entry.rows),
+            });
+        }
+        Ok(OpenShard {
+            path: Arc::new(path),
+            batches,
+            starts,
+            rows,
+            next: 0,
+        })
+    }
+
+    /// Reads shards in epoch order on its own thread, one shard ahead of the batcher.
+    fn spawn_reader(
+        self: &Arc<Self>,
+        order: Vec<(usize, Vec<usize>)>,
+    ) -> (Receiver<Result<OpenShard>>, JoinHandle<()>) {
+        let (tx, rx) = sync_channel(1);
+        let me = Arc::clone(self);
+        let handle = std::thread::spawn(move || {
+            for (i, rows) in order {
+                let r = me.read_shard(i, rows);
+                let stop = r.is_err();
+                if tx.send(r).is_err() || stop {
+                    return;
+                }
+            }
+        });
+        (rx, handle)
+    }
+
+    fn run(
+        self: Arc<Self>,
+        order: Vec<(usize, Vec<usize>)>,
+        draw_seed: u64,
+        tx: SyncSender<Result<Batch>>,
+    ) {
+        let cfg = &self.manifest.identity.feature_config;
+        let layout = Layout::new(cfg);
+        let d = layout.dims;
+        let step = cfg.history_step_s;
+        let bs = self.opts.batch_size;
+        let window = if self.opts.shuffle { SHUFFLE_WINDOW } else { 1 };
+        let mut rng = Rng::new(draw_seed);
+        let (shards, reader) = self.spawn_reader(order);
+        let mut incoming = shards.iter();
+        let mut open: Vec<OpenShard> = Vec::with_capacity(window);
+        let mut pending: Vec<Located> = Vec::with_capacity(bs);
+        let mut failed = false;
+        'draw: loop {
+            while open.len() < window {
+                match incoming.next() {
+                    Some(Ok(sh)) if sh.rows.is_empty() => {}
+                    Some(Ok(sh)) => open.push(sh),
+                    Some(Err(e)) => {
+                        let _ = tx.send(Err(e));
+                        failed = true;
+                        break 'draw;
+                    }
+                    None => break,
+                }
+            }
+            if open.is_empty() {
+                break;
+            }
+            let k = if open.len() == 1 {
+                0
+            } else {
+                rng.below(open.len())
+            };
+            let sh = &mut open[k];
+            let r = sh.rows[sh.next];
+            sh.next += 1;
+            let item = sh.decode_row(r, &layout);
+            let path = Arc::clone(&sh.path);
+            if sh.next == sh.rows.len() {
+                open.remove(k);
+            }
+            let sample = match item {
+                Ok(s) => s,
+                Err(e) => {
+                    let _ = tx.send(Err(e));
+                    failed = true;
+                    break;
+                }
+            };
+            pending.push(Located {
+                sample,
+                path,
+                row: r,
+            });
+            if pending.len() == bs {
+                let b = assemble_batch(&pending, &d, step, &self.packs);
+                pending.clear();
+                let stop = b.is_err();
+                if tx.send(b).is_err() || stop {
+                    failed = true;
+                    break;
+                }
+            }
+        }
+        drop(shards);
+        let _ = reader.join();
+        if !failed && !pending.is_empty() && !self.opts.drop_last {
+            let _ = tx.send(assemble_batch(&pending, &d, step, &self.packs));
+        }
+    }
+}
+
+/// Shards the batcher draws from at once when shuffling: consecutive samples come from up to
+/// this many shards (logs), so a batch is not one log. Memory: this many shards' buffers.
+pub const SHUFFLE_WINDOW: usize = 4;
+
+/// A shard being drawn from: its record batches and the epoch's row order.
+struct OpenShard {
+    path: Arc<PathBuf>,
+    batches: Vec<arrow_array::RecordBatch>,
+    starts: Vec<usize>,
+    rows: Vec<usize>,
+    next: usize,
+}
+
+impl OpenShard {
+    /// Decodes row `r` of the shard.
+    fn decode_row(&self, r: usize, layout: &Layout) -> Result<Sample> {
+        let bi = self.starts.partition_point(|&s| s <= r).saturating_sub(1);
+        let local = r - self.starts[bi];
+        let one = self.batches[bi].slice(local, 1);
+        let mut v = decode_batch(&one, layout, &self.path).map_err(|e| match e {
+            CacheError::Decode {
+                path,
+                column,
+                message,
+                ..
+            } => CacheError::Decode {
+                path,
+                row: r,
+                column,
+                message,
+            },
+            other => other,
+        })?;
+        v.pop().ok_or_else(|| CacheError::Decode {
+            path: self.path.to_path_buf(),
+            row: r,
+            column: "*".into(),
+            message: "row missing".into(),
+        })
+    }
+}
+
+/// Iterator over the batches of one epoch; dropping it stops the background thread.
+pub struct BatchIter {
+    rx: Receiver<Result<Batch>>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Iterator for BatchIter {
+    type Item = Result<Batch>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        match self.rx.recv() {
+            Ok(b) => Some(b),
+            Err(_) => {
+                if let Some(h) = self.handle.take() {
+                    let _ = h.join();
+                }
+                None
+            }
+        }
+    }
+}
+
+impl Drop for BatchIter {
+    fn drop(&mut self) {
+        // Unblock the producer (its next send fails) before joining it.
+        let (_tx, rx) = sync_channel(1);
+        let old = std::mem::replace(&mut self.rx, rx);
+        drop(old);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}

@@ -1,0 +1,52 @@
+# CarPlanner paper configuration (section 4 "Implementation details", supplementary Table "param").
+model:
+  d_model: 256
+  layers: 3
+  heads: 8
+  dropout: 0.1
+  ff_mult: 4
+  log_std_min: -5.0
+  log_std_max: 2.0
+training:
+  stage: rl            # transition | il | rl
+  batch_size: 64
+  lr: 1.0e-4           # AdamW
+  weight_decay: 1.0e-2
+  adam_eps: 1.0e-8
+  beta1: 0.9
+  beta2: 0.999
+  plateau_patience: 0  # reduce-on-plateau on the validation loss
+  plateau_factor: 0.3
+  min_lr: 1.0e-8
+  epochs: 50
+  max_steps: 0         # 0 = no limit
+  seed: 0
+  init_from: null      # stage 2: checkpoint of the stage-1 transition model
+  checkpoint_every: 1000
+  selector_weight: 1.0
+  il_weight: 1.0
+  side_task_weight: 1.0
+ppo:
+  gamma: 0.1
+  gae_lambda: 0.9
+  clip: 0.2
+  value_weight: 3.0
+  policy_weight: 100.0
+  entropy_weight: 0.001
+  update_interval: 8   # pi_old refresh interval I
+  normalize_advantages: true
+ablation:
+  reward_displacement: true
+  reward_collision: true
+  reward_drivable: true
+  coord_transform: true
+  knn: true
+  mode_dropout: true
+  mode_dropout_prob: 0.1
+  selector_side_task: true
+  ego_history_dropout: false
+  ego_history_dropout_prob: 0.5
+  backbone_sharing: false
+  mode_type: lon_lat   # lon | lon_lat
+  autoregression: consistent  # consistent | vanilla
+  horizon: 8

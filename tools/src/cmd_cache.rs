@@ -1,0 +1,327 @@
+//! `carp cache build|merge`, `carp verify`, `carp inspect`, `carp render`, `carp bench`.
+
+use anyhow::{Context, Result, bail};
+use carp_cache::{
+    BuildOptions, Dims, Loader, LoaderOptions, Partition, VerifyOptions, build_cache, inspect as
+    inspect_cache, merge_caches, verify as verify_cache,
+};
+use clap::{Args, Subcommand};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::cmd_ingest::load_feature_config;
+
+/// Arguments of `carp cache`.
+#[derive(Args)]
+pub struct CacheArgs {
+    #[command(subcommand)]
+    cmd: CacheCmd,
+}
+
+#[derive(Subcommand)]
+enum CacheCmd {
+    /// Compute features for every indexed sample and write shards + manifest (resumable).
+    Build(BuildArgs),
+    /// Join partition caches into one, byte-identical to a single-machine build.
+    Merge(MergeArgs),
+}
+
+/// Arguments of `carp cache build`.
+#[derive(Args)]
+pub struct BuildArgs {
+    /// Scenario index written by `carp ingest` (CACHE/index.arrow).
+    #[arg(long)]
+    pub index: PathBuf,
+    /// Folder of map packs; default: `maps/` beside the index.
+    #[arg(long)]
+    pub maps: Option<PathBuf>,
+    /// Feature config YAML (SPEC §4 keys; defaults when omitted).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Cache folder (manifest.json, shards/, maps/).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Build one part `i/N` of the logs (for Slurm arrays / Kubernetes Indexed Jobs).
+    #[arg(long, value_parser = parse_partition)]
+    pub partition: Option<Partition>,
+    /// Worker threads (0 = all cores); the bytes written do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Samples per shard file.
+    #[arg(long, default_value_t = carp_cache::build::DEFAULT_SHARD_SIZE)]
+    pub shard_size: usize,
+    /// Replace an existing cache built with another config or code version.
+    #[arg(long)]
+    pub rebuild: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `carp cache merge`.
+#[derive(Args)]
+pub struct MergeArgs {
+    /// Output cache folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Partition caches, in any order.
+    #[arg(required = true)]
+    pub parts: Vec<PathBuf>,
+}
+
+fn parse_partition(s: &str) -> std::result::Result<Partition, String> {
+    let (i, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("partition `{s}`: expected i/N, e.g. 0/4"))?;
+    let index: usize = i.trim().parse().map_err(|_| format!("partition `{s}`: bad index"))?;
+    let count: usize = n.trim().parse().map_err(|_| format!("partition `{s}`: bad count"))?;
+    if count == 0 || index >= count {
+        return Err(format!("partition `{s}`: need 0 <= i < N"));
+    }
+    Ok(Partition { index, count })
+}
+
+/// Runs `carp cache ...`.
+pub fn run(a: CacheArgs) -> Result<()> {
+    match a.cmd {
+        CacheCmd::Build(b) => build(b),
+        CacheCmd::Merge(m) => {
+            let r = merge_caches(&m.parts, &m.out)?;
+            println!(
+                "merge: {} parts, {} samples, {} shards -> {}",
+                r.parts,
+                r.samples,
+                r.shards,
+                m.out.display()
+            );
+            Ok(())
+        }
+    }
+}
+
+fn build(b: BuildArgs) -> Result<()> {
+    let cfg = load_feature_config(b.config.as_deref())?;
+    let mut opts = BuildOptions::new(&b.index, &b.out, cfg);
+    opts.maps_dir = Some(b.maps.clone().unwrap_or_else(|| {
+        b.index
+            .parent()
+            .map(|p| p.join("maps"))
+            .unwrap_or_else(|| PathBuf::from("maps"))
+    }));
+    opts.threads = b.threads;
+    opts.shard_size = b.shard_size;
+    opts.rebuild = b.rebuild;
+    if let Some(p) = b.partition {
+        opts.partition = p;
+    }
+    let pb = crate::progress::bar(0, "cache build");
+    let pb2 = pb.clone();
+    opts.progress = Some(Arc::new(move |p: carp_cache::Progress| {
+        pb2.set_length(p.logs_total as u64);
+        pb2.set_position(p.logs_done as u64);
+        pb2.set_message(format!("{} samples", p.samples));
+    }));
+    let t0 = Instant::now();
+    let r = build_cache(&opts)?;
+    pb.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    if b.json {
+        let v = serde_json::json!({
+            "logs": r.logs, "logs_built": r.logs_built, "logs_resumed": r.logs_resumed,
+            "samples": r.samples, "failures": r.failures, "shards": r.shards,
+            "shard_bytes": r.shard_bytes, "seconds": secs,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!(
+            "cache build: {} samples in {} shards ({:.1} KB/sample) from {} logs ({} built, {} resumed), {} failures, {:.1} s",
+            r.samples,
+            r.shards,
+            r.shard_bytes as f64 / r.samples.max(1) as f64 / 1000.0,
+            r.logs,
+            r.logs_built,
+            r.logs_resumed,
+            r.failures,
+            secs
+        );
+        println!("  cache: {}", b.out.display());
+    }
+    Ok(())
+}
+
+/// Arguments of `carp verify`.
+#[derive(Args)]
+pub struct VerifyArgs {
+    /// Cache folder.
+    pub cache: PathBuf,
+    /// Also recompute N random samples from the source logs and compare bit for bit.
+    #[arg(long)]
+    pub deep: Option<usize>,
+    /// Seed choosing the deep samples.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `carp verify`: exit code 1 and one line per problem on any damage.
+pub fn verify(a: VerifyArgs) -> Result<()> {
+    let r = verify_cache(
+        &a.cache,
+        VerifyOptions {
+            deep: a.deep,
+            seed: a.seed,
+        },
+    );
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        println!(
+            "verify {}: {} shards, {} rows, {} deep-checked: {}",
+            a.cache.display(),
+            r.shards_checked,
+            r.rows_checked,
+            r.deep_checked,
+            if r.ok() { "OK" } else { "DAMAGED" }
+        );
+        for p in &r.problems {
+            println!("  {p}");
+        }
+    }
+    if !r.ok() {
+        bail!("{} problem(s) found in {}", r.problems.len(), a.cache.display());
+    }
+    Ok(())
+}
+
+/// Arguments of `carp inspect`.
+#[derive(Args)]
+pub struct InspectArgs {
+    /// Cache folder.
+    pub cache: PathBuf,
+    /// Print as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `carp inspect`.
+pub fn inspect(a: InspectArgs) -> Result<()> {
+    let r = inspect_cache(&a.cache)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(());
+    }
+    println!(
+        "cache {}: {} samples, {} shards, {} logs, {:.0} bytes/sample, config {}",
+        a.cache.display(),
+        r.samples,
+        r.shards,
+        r.logs,
+        r.bytes_per_sample,
+        &r.feature_config_hash[..r.feature_config_hash.len().min(12)]
+    );
+    println!("  by location:");
+    for (k, v) in &r.by_location {
+        println!("    {k:<40} {v}");
+    }
+    println!("  by scenario type:");
+    for (k, v) in &r.by_scenario_type {
+        println!("    {k:<40} {v}");
+    }
+    if !r.failures_by_reason.is_empty() {
+        println!("  failures by reason:");
+        for (k, v) in &r.failures_by_reason {
+            println!("    {k:<40} {v}");
+        }
+    }
+    Ok(())
+}
+
+/// Arguments of `carp render`.
+#[derive(Args)]
+pub struct RenderArgs {
+    /// Cache folder.
+    pub cache: PathBuf,
+    /// Scenario token (hex) of the sample; default: the first sample of the cache.
+    #[arg(long)]
+    pub sample: Option<String>,
+    /// Output PNG.
+    #[arg(short = 'o', long, default_value = "sample.png")]
+    pub out: PathBuf,
+    /// Half-width of the picture in metres.
+    #[arg(long, default_value_t = 60.0)]
+    pub extent: f32,
+}
+
+/// Runs `carp render`.
+pub fn render(a: RenderArgs) -> Result<()> {
+    let loader = Loader::open(
+        &a.cache,
+        LoaderOptions {
+            batch_size: 256,
+            shuffle: false,
+            ..LoaderOptions::default()
+        },
+    )?;
+    let dims: Dims = loader.dims();
+    for batch in loader.iter() {
+        let batch = batch?;
+        let hit = match &a.sample {
+            None => Some(0),
+            Some(t) => batch.tokens.iter().position(|x| x == t),
+        };
+        if let Some(i) = hit {
+            crate::render::render_sample(
+                &batch,
+                i,
+                &dims,
+                &crate::render::RenderOptions {
+                    half_extent_m: a.extent,
+                    ..Default::default()
+                },
+                &a.out,
+            )?;
+            println!(
+                "render: sample {} ({}, mode lat {} lon {}) -> {}",
+                batch.tokens[i],
+                batch.locations[i],
+                batch.mode_lat[i],
+                batch.mode_lon[i],
+                a.out.display()
+            );
+            return Ok(());
+        }
+    }
+    bail!(
+        "{}: no sample with token {}",
+        a.cache.display(),
+        a.sample.as_deref().unwrap_or("?")
+    )
+}
+
+/// Arguments of `carp bench`.
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Work folder for generated data and caches.
+    #[arg(long, default_value = "out/bench")]
+    pub out: PathBuf,
+    /// Logs to generate.
+    #[arg(long, default_value_t = 4)]
+    pub logs: usize,
+    /// Minutes per log.
+    #[arg(long, default_value_t = 2.0)]
+    pub minutes: f64,
+    /// Which benchmark: ingest, cache, loader, train or all.
+    #[arg(long, default_value = "all")]
+    pub what: String,
+    /// Print results as JSON lines.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `carp bench`.
+pub fn bench(a: BenchArgs) -> Result<()> {
+    crate::bench::run(a).context("carp bench")
+}

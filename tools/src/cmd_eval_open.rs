@@ -1,0 +1,312 @@
+//! `carp eval open-loop`: a trained checkpoint on the validation split of a cache.
+//!
+//! Reports ADE/FDE of the selected trajectory and of the best of all modes, the same for a
+//! constant-velocity baseline, the selector and generator validation losses, open-loop collision
+//! (against the transition model's predicted agents) and drivable-area violation rates over the
+//! candidate set (mean/min/max over samples), and the paper's mode-consistency ratios: the share
+//! of generated trajectories whose endpoint falls in their own lateral route / longitudinal interval.
+
+use anyhow::{Context, Result, bail};
+use carp_cache::batch::D_A;
+use carp_cache::{Batch, Dims, LoaderOptions};
+use carp_train::TrainConfig;
+use carp_train::config::ModeType;
+use carp_train::device::{DeviceChoice, select};
+use carp_train::geometry::{OrientedBox, Pose};
+use carp_train::model::Planner;
+use carp_train::plan::plan;
+use carp_train::rewards::agent_boxes;
+use clap::Args;
+use serde::Serialize;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use crate::cmd_train::{Rasters, split_loader};
+
+/// Arguments of `carp eval open-loop`.
+#[derive(Args)]
+pub struct OpenLoopArgs {
+    /// Run folder of `carp train` (config.yaml + checkpoints/).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Cache folder.
+    #[arg(long)]
+    pub cache: PathBuf,
+    /// Validation split: every n-th log (must match training).
+    #[arg(long, default_value_t = 4)]
+    pub val_every: usize,
+    /// Evaluate at most this many batches.
+    #[arg(long, default_value_t = 50)]
+    pub max_batches: usize,
+    /// Print as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Open-loop results.
+#[derive(Debug, Default, Serialize)]
+pub struct OpenLoopReport {
+    /// Samples evaluated.
+    pub samples: usize,
+    /// ADE of the selected trajectory, m.
+    pub ade: f64,
+    /// FDE of the selected trajectory, m.
+    pub fde: f64,
+    /// min over modes of ADE, m.
+    pub min_ade: f64,
+    /// min over modes of FDE, m.
+    pub min_fde: f64,
+    /// ADE of the constant-velocity baseline, m.
+    pub cv_ade: f64,
+    /// FDE of the constant-velocity baseline, m.
+    pub cv_fde: f64,
+    /// Validation loss of the run's stage (selector + generator).
+    pub val_loss: f64,
+    /// Share of candidates colliding with predicted agents: mean, min, max over samples.
+    pub collision_rate: [f64; 3],
+    /// Share of candidates leaving the drivable area: mean, min, max over samples.
+    pub offroad_rate: [f64; 3],
+    /// Share of candidates ending on their own route (lateral consistency).
+    pub lateral_consistency: f64,
+    /// Share of candidates ending in their own longitudinal interval.
+    pub longitudinal_consistency: f64,
+}
+
+/// Runs `carp eval open-loop`.
+pub fn run(a: OpenLoopArgs) -> Result<()> {
+    let cfg = TrainConfig::from_file(&a.run.join("config.yaml"))?;
+    let dev = select(DeviceChoice::Cpu)?;
+    let ckpt = carp_train::checkpoint::latest(&a.run)?
+        .with_context(|| format!("{}: no checkpoint", a.run.display()))?;
+    let planner = carp_train::checkpoint::load_model(&ckpt, Planner::new(&cfg, &dev))?;
+    let loader = split_loader(
+        &a.cache,
+        LoaderOptions {
+            batch_size: 32,
+            shuffle: false,
+            ..LoaderOptions::default()
+        },
+        a.val_every,
+        true,
+    )?;
+    let rasters = Arc::new(Rasters::load(&a.cache, &loader)?);
+    let r2 = Arc::clone(&rasters);
+    let drivable = move |b: &Batch, i: usize, x: f32, y: f32| r2.drivable(b, i, x, y);
+    let d = loader.dims();
+    let mut acc = Acc::default();
+    let mut losses = vec![];
+    for (k, batch) in loader.iter().enumerate() {
+        if k >= a.max_batches {
+            break;
+        }
+        let batch = batch?;
+        losses.push(carp_train::run::validation_loss(&planner, &batch, &cfg, &dev)? as f64);
+        let out = plan(&planner, &batch, &cfg, &dev, &drivable)?;
+        acc.add(&batch, &d, &cfg, &out, &rasters);
+    }
+    if acc.n == 0 {
+        bail!("{}: no validation samples", a.cache.display());
+    }
+    let mut r = acc.report();
+    r.val_loss = losses.iter().sum::<f64>() / losses.len().max(1) as f64;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        println!("open-loop on {} validation samples ({}):", r.samples, ckpt.display());
+        println!("  selected      ADE {:.3} m  FDE {:.3} m", r.ade, r.fde);
+        println!("  best of modes ADE {:.3} m  FDE {:.3} m", r.min_ade, r.min_fde);
+        println!("  const. vel.   ADE {:.3} m  FDE {:.3} m", r.cv_ade, r.cv_fde);
+        println!("  validation loss {:.4}", r.val_loss);
+        println!(
+            "  candidates colliding  mean {:.3} min {:.3} max {:.3}",
+            r.collision_rate[0], r.collision_rate[1], r.collision_rate[2]
+        );
+        println!(
+            "  candidates off-road   mean {:.3} min {:.3} max {:.3}",
+            r.offroad_rate[0], r.offroad_rate[1], r.offroad_rate[2]
+        );
+        println!(
+            "  mode consistency: lateral {:.3}, longitudinal {:.3}",
+            r.lateral_consistency, r.longitudinal_consistency
+        );
+    }
+    Ok(())
+}
+
+#[derive(Default)]
+struct Acc {
+    n: usize,
+    ade: f64,
+    fde: f64,
+    min_ade: f64,
+    min_fde: f64,
+    cv_ade: f64,
+    cv_fde: f64,
+    coll: Vec<f64>,
+    off: Vec<f64>,
+    lat_ok: usize,
+    lon_ok: usize,
+    cands: usize,
+}
+
+/// (ADE, FDE) of `traj` ([steps, 3]) against the valid ground-truth steps.
+fn errors(traj: &[f32], batch: &Batch, b: usize, d: &Dims, steps: usize) -> Option<(f64, f64)> {
+    let mut sum = 0.0;
+    let mut n = 0;
+    let mut last = None;
+    for t in 0..steps.min(d.t) {
+        if !batch.ego_future_mask[b * d.t + t] {
+            continue;
+        }
+        let g = &batch.ego_future[(b * d.t + t) * 3..(b * d.t + t) * 3 + 2];
+        let p = &traj[t * 3..t * 3 + 2];
+        let e = (((p[0] - g[0]).powi(2) + (p[1] - g[1]).powi(2)) as f64).sqrt();
+        sum += e;
+        n += 1;
+        last = Some(e);
+    }
+    last.map(|l| (sum / n as f64, l))
+}
+
+impl Acc {
+    fn add(
+        &mut self,
+        batch: &Batch,
+        d: &Dims,
+        cfg: &TrainConfig,
+        out: &carp_train::plan::PlanOutput,
+        rasters: &Rasters,
+    ) {
+        let steps = out.steps;
+        let k = out.num_modes;
+        let dt = cfg.features.future_step_s as f32;
+        for b in 0..batch.size {
+            let sel = &out.selections[b];
+            let Some((ade, fde)) = errors(&sel.trajectory, batch, b, d, steps) else {
+                continue;
+            };
+            self.n += 1;
+            self.ade += ade;
+            self.fde += fde;
+            let cand = |m: usize| &out.candidates[(b * k + m) * steps * 3..(b * k + m + 1) * steps * 3];
+            let (mut best_a, mut best_f) = (f64::MAX, f64::MAX);
+            for m in 0..k {
+                if let Some((a, f)) = errors(cand(m), batch, b, d, steps) {
+                    best_a = best_a.min(a);
+                    best_f = best_f.min(f);
+                }
+            }
+            self.min_ade += best_a;
+            self.min_fde += best_f;
+            // Constant velocity from the present ego state (anchor frame).
+            let o = (b * d.h1 + d.h1 - 1) * D_A;
+            let (vx, vy) = (batch.ego_history[o + 4], batch.ego_history[o + 5]);
+            let cv: Vec<f32> = (0..steps)
+                .flat_map(|t| {
+                    let s = (t + 1) as f32 * dt;
+                    [vx * s, vy * s, 0.0]
+                })
+                .collect();
+            let (ca, cf) = errors(&cv, batch, b, d, steps).unwrap_or((0.0, 0.0));
+            self.cv_ade += ca;
+            self.cv_fde += cf;
+            // Candidate safety.
+            let (mut coll, mut off) = (0usize, 0usize);
+            for m in 0..k {
+                let c = cand(m);
+                let mut hit = false;
+                let mut offroad = false;
+                for t in 0..steps.min(d.t) {
+                    let (x, y, h) = (c[t * 3], c[t * 3 + 1], c[t * 3 + 2]);
+                    let centre = Pose::new(x + 1.461 * h.cos(), y + 1.461 * h.sin(), h);
+                    let ego = OrientedBox {
+                        pose: centre,
+                        length: 5.176,
+                        width: 2.297,
+                    };
+                    if agent_boxes(batch, &out.agents, b, t, (d.n, d.h1, d.t))
+                        .iter()
+                        .any(|a| a.overlaps(&ego))
+                    {
+                        hit = true;
+                    }
+                    if !rasters.drivable(batch, b, x, y) {
+                        offroad = true;
+                    }
+                }
+                coll += hit as usize;
+                off += offroad as usize;
+                // Consistency: the endpoint's nearest route and longitudinal interval.
+                if cfg.ablation.mode_type == ModeType::LonLat && k == d.l * d.lon {
+                    let (lat, lon) = (m / d.lon, m % d.lon);
+                    if batch.routes_mask[b * d.l + lat] {
+                        let end = (c[(steps - 1) * 3], c[(steps - 1) * 3 + 1]);
+                        if let Some((near, progress)) = nearest_route(batch, b, d, end) {
+                            self.cands += 1;
+                            self.lat_ok += (near == lat) as usize;
+                            let interval = ((progress / cfg.features.lon_max_distance_m)
+                                * d.lon as f64)
+                                .floor()
+                                .clamp(0.0, d.lon as f64 - 1.0) as usize;
+                            self.lon_ok += (interval == lon) as usize;
+                        }
+                    }
+                }
+            }
+            self.coll.push(coll as f64 / k as f64);
+            self.off.push(off as f64 / k as f64);
+        }
+    }
+
+    fn report(&self) -> OpenLoopReport {
+        let n = self.n.max(1) as f64;
+        let stats = |v: &[f64]| {
+            let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+            let min = v.iter().copied().fold(f64::MAX, f64::min);
+            let max = v.iter().copied().fold(f64::MIN, f64::max);
+            [mean, min, max]
+        };
+        OpenLoopReport {
+            samples: self.n,
+            ade: self.ade / n,
+            fde: self.fde / n,
+            min_ade: self.min_ade / n,
+            min_fde: self.min_fde / n,
+            cv_ade: self.cv_ade / n,
+            cv_fde: self.cv_fde / n,
+            val_loss: 0.0,
+            collision_rate: stats(&self.coll),
+            offroad_rate: stats(&self.off),
+            lateral_consistency: self.lat_ok as f64 / self.cands.max(1) as f64,
+            longitudinal_consistency: self.lon_ok as f64 / self.cands.max(1) as f64,
+        }
+    }
+}
+
+/// The valid route nearest to `p` and the arc length of `p`'s nearest route point along it.
+fn nearest_route(batch: &Batch, b: usize, d: &Dims, p: (f32, f32)) -> Option<(usize, f64)> {
+    let mut best: Option<(f32, usize, f64)> = None;
+    for l in 0..d.l {
+        if !batch.routes_mask[b * d.l + l] {
+            continue;
+        }
+        let mut arc = 0.0f64;
+        let mut prev: Option<(f32, f32)> = None;
+        for k in 0..d.r {
+            if !batch.routes_point_mask[(b * d.l + l) * d.r + k] {
+                continue;
+            }
+            let o = ((b * d.l + l) * d.r + k) * carp_cache::batch::D_M;
+            let q = (batch.routes[o], batch.routes[o + 1]);
+            if let Some(pr) = prev {
+                arc += (((q.0 - pr.0).powi(2) + (q.1 - pr.1).powi(2)) as f64).sqrt();
+            }
+            prev = Some(q);
+            let dist = (q.0 - p.0).powi(2) + (q.1 - p.1).powi(2);
+            if best.is_none_or(|(bd, _, _)| dist < bd) {
+                best = Some((dist, l, arc));
+            }
+        }
+    }
+    best.map(|(_, l, a)| (l, a))
+}

@@ -1,0 +1,167 @@
+//! `carp ingest`: scenario index + compiled map packs.
+
+use anyhow::{Context, Result, bail};
+use carp_features::FeatureConfig;
+use carp_ingest::index::{ScenarioFilter, build_index, find_log_dbs, write_index};
+use carp_ingest::map::{read_map, resolve_map};
+use carp_ingest::mappack::{MapPack, write_pack};
+use clap::Args;
+use rayon::prelude::*;
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Arguments of `carp ingest`.
+#[derive(Args)]
+pub struct IngestArgs {
+    /// Folder of log DBs (`*.db`, or nuPlan's `splits/<split>/*.db`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Maps root holding `nuplan-maps-v1.0.json`.
+    #[arg(long)]
+    pub maps: PathBuf,
+    /// Cache folder: gets `index.arrow` and `maps/<location>.arrow`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Scenario filter YAML (scenario_types, num_scenarios_per_type, limit_total_scenarios,
+    /// timestamp_threshold_s, log_names, map_names, remove_invalid_goals).
+    #[arg(long)]
+    pub filter: Option<PathBuf>,
+    /// Feature config YAML (its `sample_spacing`, `points_per_element` and `raster_cell_m` apply here).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override the config's sample spacing (every n-th lidar_pc).
+    #[arg(long)]
+    pub spacing: Option<u32>,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Sets the global rayon pool size (0 = default).
+pub fn set_threads(n: usize) -> Result<()> {
+    if n > 0 {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("configuring worker threads")?;
+    }
+    Ok(())
+}
+
+/// Reads a feature config YAML (unknown keys are errors), or the defaults.
+pub fn load_feature_config(path: Option<&Path>) -> Result<FeatureConfig> {
+    let cfg = match path {
+        None => FeatureConfig::default(),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading feature config {}", p.display()))?;
+            serde_saphyr::from_str::<FeatureConfig>(&text)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
+        }
+    };
+    if let Err(e) = cfg.validate() {
+        bail!("{}: {e}", path.map(|p| p.display().to_string()).unwrap_or_default());
+    }
+    Ok(cfg)
+}
+
+/// Runs `carp ingest`.
+pub fn run(a: IngestArgs) -> Result<()> {
+    set_threads(a.threads)?;
+    let cfg = load_feature_config(a.config.as_deref())?;
+    let spacing = a.spacing.unwrap_or(cfg.sample_spacing);
+    let filter = match &a.filter {
+        Some(p) => ScenarioFilter::from_yaml_file(p)?,
+        None => ScenarioFilter::default(),
+    };
+    let t0 = Instant::now();
+    let dbs = find_log_dbs(&a.data)?;
+    if dbs.is_empty() {
+        bail!("{}: no log databases (*.db) found", a.data.display());
+    }
+    let report = build_index(&dbs, &filter, spacing);
+    let index_secs = t0.elapsed().as_secs_f64();
+    std::fs::create_dir_all(a.out.join("maps"))
+        .with_context(|| format!("creating {}", a.out.display()))?;
+    write_index(&report.rows, &a.out.join("index.arrow"))?;
+
+    // Map packs for every location the index uses.
+    let t1 = Instant::now();
+    let locations: BTreeSet<String> = report.rows.iter().map(|r| r.location.clone()).collect();
+    let packs: Vec<Result<(String, usize)>> = locations
+        .par_iter()
+        .map(|loc| -> Result<(String, usize)> {
+            let src = resolve_map(&a.maps, loc)?;
+            let bytes = std::fs::read(&src.gpkg)
+                .with_context(|| format!("reading {}", src.gpkg.display()))?;
+            let hash = blake3_hex(&bytes);
+            drop(bytes);
+            let model = read_map(&src.gpkg, &src.location, &src.version)?;
+            let pack = MapPack::build(&model, cfg.points_per_element, cfg.raster_cell_m, hash);
+            let n = pack.elements.len();
+            write_pack(&pack, &a.out.join("maps").join(format!("{loc}.arrow")))?;
+            Ok((loc.clone(), n))
+        })
+        .collect();
+    let map_secs = t1.elapsed().as_secs_f64();
+    let mut pack_summary = vec![];
+    let mut map_errors = vec![];
+    for p in packs {
+        match p {
+            Ok(v) => pack_summary.push(v),
+            Err(e) => map_errors.push(format!("{e:#}")),
+        }
+    }
+    let logs_ok = dbs.len() - report.skipped.len();
+    let rows_per_s = report.lidar_pc_rows as f64 / index_secs.max(1e-9);
+    if a.json {
+        let v = serde_json::json!({
+            "logs": dbs.len(), "logs_indexed": logs_ok, "samples": report.rows.len(),
+            "lidar_pc_rows": report.lidar_pc_rows, "index_seconds": index_secs,
+            "lidar_pc_rows_per_s": rows_per_s, "logs_per_s": logs_ok as f64 / index_secs.max(1e-9),
+            "map_packs": pack_summary, "map_seconds": map_secs,
+            "skipped": report.skipped.iter().map(|s| serde_json::json!({
+                "path": s.path, "reason": s.reason_code, "message": s.message})).collect::<Vec<_>>(),
+            "map_errors": map_errors,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!(
+            "ingest: {} samples from {}/{} logs ({} lidar_pc rows, {:.0} rows/s) in {:.2} s",
+            report.rows.len(),
+            logs_ok,
+            dbs.len(),
+            report.lidar_pc_rows,
+            rows_per_s,
+            index_secs
+        );
+        for (loc, n) in &pack_summary {
+            println!("  map pack {loc}: {n} elements");
+        }
+        println!("  index: {}", a.out.join("index.arrow").display());
+        if !report.skipped.is_empty() {
+            println!("  skipped {} logs:", report.skipped.len());
+            for s in &report.skipped {
+                println!("    [{}] {}", s.reason_code, s.message);
+            }
+        }
+        for e in &map_errors {
+            println!("  map error: {e}");
+        }
+    }
+    if logs_ok == 0 {
+        bail!("no log could be indexed");
+    }
+    if !map_errors.is_empty() {
+        bail!("{} map pack(s) failed", map_errors.len());
+    }
+    Ok(())
+}
+
+fn blake3_hex(bytes: &[u8]) -> String {
+    blake3::hash(bytes).to_hex().to_string()
+}

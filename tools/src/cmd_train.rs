@@ -1,0 +1,254 @@
+//! `carp train`: Algorithm 1 from a cache — stage 1 (transition model) then stage 2 (IL or RL).
+
+use anyhow::{Context, Result, bail};
+use carp_cache::manifest::config_differences;
+use carp_cache::{Batch, Loader, LoaderOptions};
+use carp_ingest::mappack::DrivableRaster;
+use carp_train::TrainConfig;
+use carp_train::config::Stage;
+use carp_train::device::{DeviceChoice, select};
+use carp_train::run::{TrainOptions, TrainReport, train};
+use clap::Args;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Arguments of `carp train`.
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Training config YAML (configs/train/default.yaml = paper values, small.yaml = CPU smoke).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Cache folder built by `carp cache build`.
+    #[arg(long)]
+    pub cache: PathBuf,
+    /// Run folder: config.yaml, metrics.jsonl, checkpoints/ (stage 1 goes to RUN/transition).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Backend: cpu (burn flex), wgpu (needs the `gpu` build feature) or auto.
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+    /// Every n-th log of the cache is held out for validation.
+    #[arg(long, default_value_t = 4)]
+    pub val_every: usize,
+    /// Stage-1 (transition model) steps when stage 2 needs one and `init_from` is not set;
+    /// 0 = the config's `max_steps`.
+    #[arg(long, default_value_t = 0)]
+    pub transition_steps: u64,
+    /// Start afresh instead of resuming from the run's latest checkpoint.
+    #[arg(long)]
+    pub no_resume: bool,
+}
+
+/// Drivable rasters of the cache's map packs, keyed by location (for the RL reward).
+pub struct Rasters(pub BTreeMap<String, DrivableRaster>);
+
+impl Rasters {
+    /// Loads the raster of every map pack the manifest lists.
+    pub fn load(cache: &Path, loader: &Loader) -> Result<Self> {
+        let mut m = BTreeMap::new();
+        for e in &loader.manifest().maps {
+            let pack = carp_ingest::mappack::read_pack(&cache.join(&e.file))?;
+            m.insert(e.location.clone(), pack.raster);
+        }
+        Ok(Self(m))
+    }
+
+    /// Is the anchor-frame point (x, y) of sample `b` on the drivable area?
+    pub fn drivable(&self, batch: &Batch, b: usize, x: f32, y: f32) -> bool {
+        let Some(r) = self.0.get(&batch.locations[b]) else {
+            return true;
+        };
+        let (ax, ay, ah) = (
+            batch.anchor[3 * b],
+            batch.anchor[3 * b + 1],
+            batch.anchor[3 * b + 2],
+        );
+        let (c, s) = (ah.cos(), ah.sin());
+        let (x, y) = (x as f64, y as f64);
+        r.is_drivable(ax + c * x - s * y, ay + s * x + c * y)
+    }
+}
+
+/// Loader over the logs with `ordinal % every (!)= every - 1`.
+pub fn split_loader(
+    cache: &Path,
+    opts: LoaderOptions,
+    val_every: usize,
+    val: bool,
+) -> Result<Loader> {
+    let loader = Loader::open(cache, opts)?;
+    if val_every < 2 {
+        return Ok(loader);
+    }
+    let keep = move |ord: usize| (ord % val_every == val_every - 1) == val;
+    let sub = loader.subset(|s| keep(s.log_ordinal));
+    if sub.is_empty() {
+        bail!(
+            "{}: the {} split is empty (too few logs for --val-every {val_every})",
+            cache.display(),
+            if val { "validation" } else { "training" }
+        );
+    }
+    Ok(sub)
+}
+
+/// Runs `carp train`.
+pub fn run(a: TrainArgs) -> Result<()> {
+    let cfg = TrainConfig::from_file(&a.config)?;
+    let choice: DeviceChoice = a
+        .device
+        .parse()
+        .map_err(|e| anyhow::anyhow!("--device: {e}"))?;
+    let device = select(choice)?;
+    let lopts = |seed: u64, shuffle: bool| LoaderOptions {
+        batch_size: cfg.training.batch_size,
+        seed,
+        shuffle,
+        prefetch: 4,
+        drop_last: false,
+        epoch: 0,
+    };
+    let train_loader = split_loader(&a.cache, lopts(cfg.training.seed, true), a.val_every, false)?;
+    let val_loader = split_loader(&a.cache, lopts(0, false), a.val_every, true)?;
+    let cached = &train_loader.manifest().identity.feature_config;
+    let diffs = config_differences(&cfg.features, cached);
+    if !diffs.is_empty() {
+        bail!(
+            "{}: the cache at {} was built with another feature config: {}",
+            a.config.display(),
+            a.cache.display(),
+            diffs.join("; ")
+        );
+    }
+    let rasters = Arc::new(Rasters::load(&a.cache, &train_loader)?);
+    println!(
+        "train: {} training / {} validation samples, device {:?}",
+        train_loader.len(),
+        val_loader.len(),
+        device
+    );
+
+    let mut stage2 = cfg.clone();
+    if cfg.training.stage != Stage::Transition && cfg.training.init_from.is_none() {
+        let mut s1 = cfg.clone();
+        s1.training.stage = Stage::Transition;
+        if a.transition_steps > 0 {
+            s1.training.max_steps = a.transition_steps;
+        }
+        let dir = a.out.join("transition");
+        let r = train_stage(&s1, &dir, &device, &train_loader, &val_loader, &rasters, !a.no_resume)?;
+        let ckpt = r
+            .checkpoint
+            .context("stage 1 wrote no checkpoint")?
+            .display()
+            .to_string();
+        stage2.training.init_from = Some(ckpt);
+    }
+    let r = train_stage(&stage2, &a.out, &device, &train_loader, &val_loader, &rasters, !a.no_resume)?;
+    if let Some(c) = &r.checkpoint {
+        println!("  checkpoint: {}", c.display());
+    }
+    println!("  metrics: {}", a.out.join("metrics.jsonl").display());
+    Ok(())
+}
+
+fn stage_label(s: Stage) -> &'static str {
+    match s {
+        Stage::Transition => "transition",
+        Stage::Il => "il",
+        Stage::Rl => "rl",
+    }
+}
+
+fn train_stage(
+    cfg: &TrainConfig,
+    out: &Path,
+    device: &burn_device::Device,
+    train_loader: &Loader,
+    val_loader: &Loader,
+    rasters: &Arc<Rasters>,
+    resume: bool,
+) -> Result<TrainReport> {
+    let r2 = Arc::clone(rasters);
+    let drivable = move |b: &Batch, i: usize, x: f32, y: f32| r2.drivable(b, i, x, y);
+    let opts = TrainOptions {
+        out_dir: out.to_path_buf(),
+        device: device.clone(),
+        drivable: &drivable,
+        resume,
+    };
+    let total = if cfg.training.max_steps > 0 {
+        cfg.training.max_steps
+    } else {
+        (train_loader.batches_per_epoch() * cfg.training.epochs) as u64
+    };
+    let pb = crate::progress::bar(total, stage_label(cfg.training.stage));
+    let bs = cfg.training.batch_size as u64;
+    let t0 = std::time::Instant::now();
+    let mut progress = |p: &carp_train::run::Progress| {
+        pb.set_position(p.step);
+        let rate = (p.step as f64 * bs as f64) / t0.elapsed().as_secs_f64().max(1e-9);
+        pb.set_message(format!("loss {:.4}, {rate:.0} samples/s", p.loss));
+    };
+    let report = train(
+        cfg,
+        &opts,
+        |epoch| {
+            train_loader
+                .iter_epoch(epoch as u64)
+                .map(|b| b.map_err(|e| e.to_string()))
+        },
+        || val_loader.iter().map(|b| b.map_err(|e| e.to_string())),
+        &mut progress,
+    )?;
+    pb.finish_and_clear();
+    let first = report.losses.first().copied().unwrap_or(f32::NAN);
+    let last = report.losses.last().copied().unwrap_or(f32::NAN);
+    println!(
+        "  stage {}: {} steps, {} epochs, loss {first:.4} -> {last:.4}, val {:?}{}",
+        stage_label(cfg.training.stage),
+        report.steps,
+        report.epochs,
+        report.val_losses,
+        if report.rewards.is_empty() {
+            String::new()
+        } else {
+            let n = report.rewards.len().min(10);
+            let head: f32 = report.rewards[..n].iter().sum::<f32>() / n as f32;
+            let tail: f32 = report.rewards[report.rewards.len() - n..].iter().sum::<f32>() / n as f32;
+            format!(", mean reward first {n} steps {head:.3} -> last {n} {tail:.3}")
+        }
+    );
+    Ok(report)
+}
+
+/// `carp bench --what train`: training samples/s (IL and RL, batch 64) on the CPU backend and
+/// the loader's share of a step.
+pub fn bench_train(json: bool) -> Result<()> {
+    let text = std::fs::read_to_string("configs/train/default.yaml")
+        .context("reading configs/train/default.yaml (run from the repository root)")?;
+    let mut cfg = TrainConfig::from_yaml(&text, "configs/train/default.yaml")?;
+    cfg.training.batch_size = 64;
+    let batch = carp_train::testkit::synthetic_batch(&cfg.features, 64, 1);
+    let device = select(DeviceChoice::Cpu)?;
+    let (il, rl) = carp_train::run::bench_throughput(
+        &cfg,
+        &batch,
+        3,
+        &device,
+        &carp_train::testkit::drivable,
+    )?;
+    for (name, v) in [("train IL (samples/s, D=256, batch 64, flex)", il), ("train RL (samples/s, D=256, batch 64, flex)", rl)] {
+        if json {
+            println!("{}", serde_json::json!({"metric": name, "value": v, "unit": "samples/s"}));
+        } else {
+            println!("{name:<46} {v:>10.1} samples/s   target (GPU) >= 1632 RL");
+        }
+    }
+    Ok(())
+}
+
+mod burn_device {
+    pub use burn::tensor::Device;
+}

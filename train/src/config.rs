@@ -1,0 +1,441 @@
+//! Training configuration (YAML via serde-saphyr): model, optimiser, PPO and every ablation switch
+//! of the CarPlanner paper. Unknown keys are rejected so a typo in a sweep never goes unnoticed.
+
+use carp_features::FeatureConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, TrainError};
+
+/// Which part of Algorithm 1 a run trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// Step 1: the non-reactive transition model.
+    Transition,
+    /// Step 2 with imitation learning for the generator.
+    Il,
+    /// Step 2 with PPO for the generator.
+    Rl,
+}
+
+/// Mode representation (supplementary "Effect of Mode Representation").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModeType {
+    /// Longitudinal-only modes (N_lon modes, no route query).
+    Lon,
+    /// Lateral (route) x longitudinal modes (N_lat * N_lon).
+    LonLat,
+}
+
+/// Autoregression flavour (supplementary "Vanilla vs. consistent").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Autoregression {
+    /// The policy is conditioned on a consistent mode c.
+    Consistent,
+    /// No mode: one learned query, multi-modality from sampling.
+    Vanilla,
+}
+
+/// Model architecture (paper Table "param").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelConfig {
+    /// Feature dimension D.
+    pub d_model: usize,
+    /// Transformer layers (encoder and decoders).
+    pub layers: usize,
+    /// Attention heads.
+    pub heads: usize,
+    /// Dropout of the Transformer layers.
+    pub dropout: f64,
+    /// Feed-forward width as a multiple of D.
+    pub ff_mult: usize,
+    /// Lower clamp of the policy log-std.
+    pub log_std_min: f64,
+    /// Upper clamp of the policy log-std.
+    pub log_std_max: f64,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            d_model: 256,
+            layers: 3,
+            heads: 8,
+            dropout: 0.1,
+            ff_mult: 4,
+            log_std_min: -5.0,
+            log_std_max: 2.0,
+        }
+    }
+}
+
+/// Optimisation and run control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainingConfig {
+    /// Stage of Algorithm 1.
+    pub stage: Stage,
+    /// Samples per batch.
+    pub batch_size: usize,
+    /// Initial learning rate (AdamW).
+    pub lr: f64,
+    /// AdamW weight decay (PyTorch default 1e-2; burn's default differs).
+    pub weight_decay: f64,
+    /// AdamW epsilon (PyTorch default 1e-8; burn's default differs).
+    pub adam_eps: f64,
+    /// AdamW beta1.
+    pub beta1: f64,
+    /// AdamW beta2.
+    pub beta2: f64,
+    /// Reduce-on-plateau patience in epochs.
+    pub plateau_patience: usize,
+    /// Reduce-on-plateau factor.
+    pub plateau_factor: f64,
+    /// Lowest learning rate the plateau scheduler goes to.
+    pub min_lr: f64,
+    /// Epochs.
+    pub epochs: usize,
+    /// Stop after this many optimiser steps (0 = no limit).
+    pub max_steps: u64,
+    /// Seed of every random choice (init, dropout, sampling).
+    pub seed: u64,
+    /// Checkpoint (folder or `model.bpk`) to initialise from; stage 2 needs the stage-1 transition model.
+    pub init_from: Option<String>,
+    /// Save a checkpoint every n steps (0 = only at epoch ends).
+    pub checkpoint_every: u64,
+    /// Weight of the selector loss.
+    pub selector_weight: f64,
+    /// Weight of the IL generator loss.
+    pub il_weight: f64,
+    /// Weight of the selector side task relative to the cross-entropy.
+    pub side_task_weight: f64,
+}
+
+impl Default for TrainingConfig {
+    fn default() -> Self {
+        Self {
+            stage: Stage::Rl,
+            batch_size: 64,
+            lr: 1e-4,
+            weight_decay: 1e-2,
+            adam_eps: 1e-8,
+            beta1: 0.9,
+            beta2: 0.999,
+            plateau_patience: 0,
+            plateau_factor: 0.3,
+            min_lr: 1e-8,
+            epochs: 50,
+            max_steps: 0,
+            seed: 0,
+            init_from: None,
+            checkpoint_every: 1000,
+            selector_weight: 1.0,
+            il_weight: 1.0,
+            side_task_weight: 1.0,
+        }
+    }
+}
+
+/// PPO hyper-parameters (paper Table "param").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Discount gamma.
+    pub gamma: f64,
+    /// GAE lambda.
+    pub gae_lambda: f64,
+    /// Ratio clip range epsilon.
+    pub clip: f64,
+    /// Value loss weight.
+    pub value_weight: f64,
+    /// Policy loss weight.
+    pub policy_weight: f64,
+    /// Entropy bonus weight.
+    pub entropy_weight: f64,
+    /// pi_old refresh interval I (steps).
+    pub update_interval: u64,
+    /// Normalise advantages per batch (zero mean, unit std) as common PPO implementations do;
+    /// the paper does not say.
+    pub normalize_advantages: bool,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            gamma: 0.1,
+            gae_lambda: 0.9,
+            clip: 0.2,
+            value_weight: 3.0,
+            policy_weight: 100.0,
+            entropy_weight: 0.001,
+            update_interval: 8,
+            normalize_advantages: true,
+        }
+    }
+}
+
+/// Every ablation switch of the paper (Tables 3-4 and the supplementary tables).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AblationConfig {
+    /// Reward term: negative displacement error to the expert.
+    pub reward_displacement: bool,
+    /// Reward term: -1 on collision with predicted agents.
+    pub reward_collision: bool,
+    /// Reward term: -1 when leaving the drivable area.
+    pub reward_drivable: bool,
+    /// IVM coordinate transform to the current ego pose.
+    pub coord_transform: bool,
+    /// IVM K-nearest selection of agents and map elements.
+    pub knn: bool,
+    /// Mode dropout (randomly mask routes in the queries during training).
+    pub mode_dropout: bool,
+    /// Probability of dropping a sample's route information.
+    pub mode_dropout_prob: f64,
+    /// Selector side task (L1 regression of the ego trajectory).
+    pub selector_side_task: bool,
+    /// Ego-history dropout (mask ego history and current velocity during training).
+    pub ego_history_dropout: bool,
+    /// Probability of ego-history dropout per sample.
+    pub ego_history_dropout_prob: f64,
+    /// Generator reuses the selector's encoders.
+    pub backbone_sharing: bool,
+    /// Lon or Lon-Lat modes.
+    pub mode_type: ModeType,
+    /// Vanilla or consistent autoregression.
+    pub autoregression: Autoregression,
+    /// Rollout horizon in training-grid steps (<= T).
+    pub horizon: usize,
+}
+
+impl Default for AblationConfig {
+    fn default() -> Self {
+        Self {
+            reward_displacement: true,
+            reward_collision: true,
+            reward_drivable: true,
+            coord_transform: true,
+            knn: true,
+            mode_dropout: true,
+            mode_dropout_prob: 0.1,
+            selector_side_task: true,
+            ego_history_dropout: false,
+            ego_history_dropout_prob: 0.5,
+            backbone_sharing: false,
+            mode_type: ModeType::LonLat,
+            autoregression: Autoregression::Consistent,
+            horizon: 8,
+        }
+    }
+}
+
+/// The whole training configuration, one YAML file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Architecture.
+    pub model: ModelConfig,
+    /// Optimisation.
+    pub training: TrainingConfig,
+    /// PPO.
+    pub ppo: PpoConfig,
+    /// Ablation switches.
+    pub ablation: AblationConfig,
+    /// Feature config the batches were built with (tensor shapes).
+    pub features: FeatureConfig,
+}
+
+impl TrainConfig {
+    /// Parses and validates a YAML string; `origin` names the source in errors.
+    pub fn from_yaml(text: &str, origin: &str) -> Result<Self> {
+        let cfg: TrainConfig = serde_saphyr::from_str(text).map_err(|e| TrainError::Config {
+            path: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        cfg.validate().map_err(|message| TrainError::Config {
+            path: origin.to_string(),
+            message,
+        })?;
+        Ok(cfg)
+    }
+
+    /// Reads, parses and validates a YAML file.
+    pub fn from_file(path: &std::path::Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+        Self::from_yaml(&text, &path.display().to_string())
+    }
+
+    /// Serialises to YAML (written next to checkpoints).
+    pub fn to_yaml(&self) -> String {
+        serde_saphyr::to_string(self).unwrap_or_default()
+    }
+
+    /// Checks value ranges; the message names the offending key.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let m = &self.model;
+        let t = &self.training;
+        let p = &self.ppo;
+        let a = &self.ablation;
+        self.features.validate()?;
+        if m.d_model == 0 || m.heads == 0 || !m.d_model.is_multiple_of(m.heads) {
+            return Err(format!(
+                "`model.d_model` ({}) must be a positive multiple of `model.heads` ({})",
+                m.d_model, m.heads
+            ));
+        }
+        if m.layers == 0 || m.ff_mult == 0 {
+            return Err("`model.layers` and `model.ff_mult` must be > 0".into());
+        }
+        if !(0.0..1.0).contains(&m.dropout) {
+            return Err(format!(
+                "`model.dropout` must be in [0, 1), got {}",
+                m.dropout
+            ));
+        }
+        if m.log_std_min >= m.log_std_max {
+            return Err("`model.log_std_min` must be below `model.log_std_max`".into());
+        }
+        if t.batch_size == 0 {
+            return Err("`training.batch_size` must be > 0".into());
+        }
+        for (k, v) in [("training.lr", t.lr), ("training.adam_eps", t.adam_eps)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("`{k}` must be a positive number, got {v}"));
+            }
+        }
+        for (k, v) in [
+            ("training.plateau_factor", t.plateau_factor),
+            ("training.beta1", t.beta1),
+            ("training.beta2", t.beta2),
+            ("ppo.gamma", p.gamma),
+            ("ppo.gae_lambda", p.gae_lambda),
+            ("ablation.mode_dropout_prob", a.mode_dropout_prob),
+            (
+                "ablation.ego_history_dropout_prob",
+                a.ego_history_dropout_prob,
+            ),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("`{k}` must be in [0, 1], got {v}"));
+            }
+        }
+        for (k, v) in [
+            ("training.weight_decay", t.weight_decay),
+            ("training.min_lr", t.min_lr),
+            ("training.selector_weight", t.selector_weight),
+            ("training.il_weight", t.il_weight),
+            ("training.side_task_weight", t.side_task_weight),
+            ("ppo.clip", p.clip),
+            ("ppo.value_weight", p.value_weight),
+            ("ppo.policy_weight", p.policy_weight),
+            ("ppo.entropy_weight", p.entropy_weight),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("`{k}` must be a non-negative number, got {v}"));
+            }
+        }
+        if p.update_interval == 0 {
+            return Err("`ppo.update_interval` must be > 0".into());
+        }
+        if a.horizon == 0 || a.horizon > self.features.future_steps {
+            return Err(format!(
+                "`ablation.horizon` must be in 1..={} (features.future_steps), got {}",
+                self.features.future_steps, a.horizon
+            ));
+        }
+        Ok(())
+    }
+
+    /// Number of modes the selector scores (N_lat * N_lon or N_lon).
+    pub fn num_modes(&self) -> usize {
+        match self.ablation.mode_type {
+            ModeType::LonLat => self.features.num_routes * self.features.num_lon_modes,
+            ModeType::Lon => self.features.num_lon_modes,
+        }
+    }
+
+    /// Stable hash of what determines the numbers of a run (FNV-1a of the canonical JSON),
+    /// ignoring run-control keys (epochs, max_steps, checkpoint_every) so a run can be extended.
+    pub fn hash_hex(&self) -> String {
+        let mut c = self.clone();
+        c.training.epochs = 0;
+        c.training.max_steps = 0;
+        c.training.checkpoint_every = 0;
+        let json = serde_json::to_string(&c).unwrap_or_default();
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in json.bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        format!("{h:016x}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_paper_values() {
+        let c = TrainConfig::default();
+        assert_eq!(
+            (c.model.d_model, c.model.layers, c.model.heads),
+            (256, 3, 8)
+        );
+        assert_eq!(c.model.dropout, 0.1);
+        assert_eq!((c.training.batch_size, c.training.lr), (64, 1e-4));
+        assert_eq!(
+            (c.training.plateau_patience, c.training.plateau_factor),
+            (0, 0.3)
+        );
+        assert_eq!((c.ppo.gamma, c.ppo.gae_lambda, c.ppo.clip), (0.1, 0.9, 0.2));
+        assert_eq!(
+            (
+                c.ppo.value_weight,
+                c.ppo.policy_weight,
+                c.ppo.entropy_weight
+            ),
+            (3.0, 100.0, 0.001)
+        );
+        assert_eq!(c.ppo.update_interval, 8);
+        assert_eq!(c.num_modes(), 60);
+        assert!(c.validate().is_ok());
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let e = TrainConfig::from_yaml("model:\n  d_modle: 64\n", "x.yaml").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("x.yaml") && msg.contains("d_modle"), "{msg}");
+    }
+
+    #[test]
+    fn bad_values_are_rejected() {
+        let e = TrainConfig::from_yaml("model:\n  d_model: 60\n  heads: 8\n", "c").unwrap_err();
+        assert!(e.to_string().contains("model.d_model"), "{e}");
+        let e = TrainConfig::from_yaml("training:\n  stage: rlx\n", "c").unwrap_err();
+        assert!(e.to_string().contains("rlx"), "{e}");
+        let e = TrainConfig::from_yaml("ablation:\n  horizon: 9\n", "c").unwrap_err();
+        assert!(e.to_string().contains("ablation.horizon"), "{e}");
+    }
+
+    #[test]
+    fn yaml_round_trip_and_shipped_files() {
+        let mut c = TrainConfig::default();
+        c.training.stage = Stage::Il;
+        c.ablation.mode_type = ModeType::Lon;
+        let back = TrainConfig::from_yaml(&c.to_yaml(), "rt").unwrap();
+        assert_eq!(back, c);
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/train");
+        let d = TrainConfig::from_file(&root.join("default.yaml")).unwrap();
+        assert_eq!(d, TrainConfig::default());
+        let s = TrainConfig::from_file(&root.join("small.yaml")).unwrap();
+        assert_eq!(
+            (s.model.d_model, s.model.layers, s.training.batch_size),
+            (64, 1, 16)
+        );
+    }
+}

@@ -1,0 +1,23 @@
+//! Closed-loop evaluation: non-reactive log-replay simulation with an LQR tracker on a
+//! kinematic bicycle model, baseline planners and the nuPlan CLS metrics
+//! (nuplan-format §3.2, §5). Plain f64 code, no tensors.
+
+pub mod controller;
+pub mod error;
+pub mod geometry;
+pub mod map_query;
+pub mod metrics;
+pub mod planners;
+pub mod report;
+pub mod sim;
+pub mod trajectory;
+pub mod vehicle;
+
+pub use error::EvalError;
+pub use metrics::aggregate::{ClsSummary, MetricScores};
+pub use sim::{
+    PlannerInput, PlannerRate, ScenarioResult, ScenarioSpec, SimConfig, SimJob, simulate,
+    simulate_many,
+};
+pub use trajectory::{Trajectory, TrajectoryPoint};
+pub use vehicle::{VehicleParams, VehicleState};

@@ -1,0 +1,55 @@
+//! Per-scenario CSV report of closed-loop results.
+
+use std::io::Write;
+
+use super::error::EvalError;
+use super::metrics::aggregate::{ClsSummary, summarize};
+use super::sim::ScenarioResult;
+
+/// CSV header, in column order.
+pub const CSV_HEADER: &str = "log_name,token,scenario_type,iterations,no_ego_at_fault_collisions,drivable_area_compliance,ego_is_making_progress,driving_direction_compliance,ego_progress_along_expert_route,time_to_collision_within_bound,speed_limit_compliance,ego_is_comfortable,cls";
+
+fn field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// Writes one row per result (in the given order) after the header; floats use Rust's
+/// shortest round-trip form, so equal results give byte-identical files.
+pub fn write_csv<W: Write>(results: &[ScenarioResult], mut w: W) -> Result<(), EvalError> {
+    let io = |source| EvalError::Io {
+        what: "closed-loop CSV".to_string(),
+        source,
+    };
+    writeln!(w, "{CSV_HEADER}").map_err(io)?;
+    for r in results {
+        let s = &r.report.scores;
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            field(&r.log_name),
+            field(&r.token),
+            field(&r.scenario_type),
+            r.ego.len(),
+            s.no_ego_at_fault_collisions,
+            s.drivable_area_compliance,
+            s.ego_is_making_progress,
+            s.driving_direction_compliance,
+            s.ego_progress_along_expert_route,
+            s.time_to_collision_within_bound,
+            s.speed_limit_compliance,
+            s.ego_is_comfortable,
+            r.cls
+        )
+        .map_err(io)?;
+    }
+    w.flush().map_err(io)
+}
+
+/// CLS summary of results (scenario-type means and the final mean).
+pub fn summary(results: &[ScenarioResult]) -> ClsSummary {
+    summarize(results.iter().map(|r| (r.scenario_type.as_str(), r.cls)))
+}

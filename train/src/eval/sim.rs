@@ -1,0 +1,309 @@
+//! Non-reactive log-replay closed-loop simulation of one scenario (nuplan-format §3.2, §5.1):
+//! window tag − 3 s … tag + 12 s at 10 Hz (every 2nd lidar_pc), ego initialised from the log,
+//! the planner queried at 10 Hz (or 1 Hz), its trajectory tracked by the LQR on the bicycle
+//! model, agents replayed from the log, then the CLS metrics.
+
+use carp_ingest::log::{LogData, TrafficLight};
+use rayon::prelude::*;
+
+use super::controller::{LqrConfig, track};
+use super::error::EvalError;
+use super::geometry::OrientedBox;
+use super::map_query::MapQuery;
+use super::metrics::{AgentBox, MetricInput, MetricReport, evaluate};
+use super::trajectory::Trajectory;
+use super::vehicle::{VehicleParams, VehicleState, step};
+
+/// How often the planner is queried.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlannerRate {
+    /// Every simulation step (10 Hz).
+    TenHz,
+    /// Every 10th step (1 Hz); the last trajectory is tracked in between.
+    OneHz,
+}
+
+/// Simulation settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimConfig {
+    /// Simulation step, s.
+    pub dt: f64,
+    /// Window start relative to the tag, s (negative = before).
+    pub offset_s: f64,
+    /// Window duration, s.
+    pub duration_s: f64,
+    /// Keep every n-th lidar_pc of the window (2: 20 Hz → 10 Hz).
+    pub subsample: usize,
+    /// Planner query rate.
+    pub rate: PlannerRate,
+    /// Ego vehicle.
+    pub params: VehicleParams,
+    /// Tracker.
+    pub lqr: LqrConfig,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            dt: 0.1,
+            offset_s: -3.0,
+            duration_s: 15.0,
+            subsample: 2,
+            rate: PlannerRate::TenHz,
+            params: VehicleParams::PACIFICA,
+            lqr: LqrConfig::default(),
+        }
+    }
+}
+
+/// Which scenario to run: the tagged frame of a log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioSpec {
+    /// Scenario token (the tagged lidar_pc token, hex).
+    pub token: String,
+    /// Scenario type.
+    pub scenario_type: String,
+    /// Index of the tagged frame in `LogData::frames`.
+    pub frame: usize,
+}
+
+impl ScenarioSpec {
+    /// A spec for frame `frame` of `log` with its token taken from the log (empty if out of range).
+    pub fn at_frame(log: &LogData, frame: usize, scenario_type: &str) -> Self {
+        ScenarioSpec {
+            token: log
+                .frames
+                .get(frame)
+                .map_or(String::new(), |f| f.token.hex()),
+            scenario_type: scenario_type.to_string(),
+            frame,
+        }
+    }
+}
+
+/// What a planner sees at one iteration.
+#[derive(Debug, Clone, Copy)]
+pub struct PlannerInput<'a> {
+    /// Iteration index (0-based).
+    pub iteration: usize,
+    /// Scenario time, s (iteration × dt).
+    pub time_s: f64,
+    /// Current simulated ego state.
+    pub ego: VehicleState,
+    /// Simulated ego states so far, including the current one.
+    pub history: &'a [VehicleState],
+    /// Agents observed at this iteration (log replay).
+    pub agents: &'a [AgentBox],
+    /// Traffic-light rows of this iteration's frame.
+    pub lights: &'a [TrafficLight],
+    /// Map queries.
+    pub map: &'a MapQuery<'a>,
+    /// The log (for the expert planner and richer observations).
+    pub log: &'a LogData,
+    /// Frame index of this iteration in `log.frames`.
+    pub frame: usize,
+    /// Route roadblock ids of the scenario's initial scene.
+    pub route_roadblocks: &'a [i64],
+    /// Ego vehicle.
+    pub params: VehicleParams,
+}
+
+/// Per-scenario result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioResult {
+    /// Log name.
+    pub log_name: String,
+    /// Scenario token.
+    pub token: String,
+    /// Scenario type.
+    pub scenario_type: String,
+    /// Simulated ego states, one per iteration.
+    pub ego: Vec<VehicleState>,
+    /// Expert ego states at the same iterations.
+    pub expert: Vec<VehicleState>,
+    /// Metric detail and scores.
+    pub report: MetricReport,
+    /// CLS-NR of the scenario.
+    pub cls: f64,
+}
+
+/// Frame indices of the scenario's iterations: lidar_pcs with timestamp in
+/// `[t_tag + offset, t_tag + offset + duration]`, every `subsample`-th from the first.
+pub fn window_frames(
+    log: &LogData,
+    tag_frame: usize,
+    cfg: &SimConfig,
+) -> Result<Vec<usize>, EvalError> {
+    let tag = log
+        .frames
+        .get(tag_frame)
+        .ok_or_else(|| EvalError::FrameOutOfRange {
+            log: log.meta.log_name.clone(),
+            frame: tag_frame,
+            frames: log.frames.len(),
+        })?;
+    let lo = tag.timestamp_us + (cfg.offset_s * 1e6).round() as i64;
+    let hi = lo + (cfg.duration_s * 1e6).round() as i64;
+    let first = log.frames.partition_point(|f| f.timestamp_us < lo);
+    let end = log.frames.partition_point(|f| f.timestamp_us <= hi);
+    Ok((first..end).step_by(cfg.subsample.max(1)).collect())
+}
+
+/// Expert state of a log frame at scenario time `t`.
+pub fn expert_state(log: &LogData, frame: usize, t: f64) -> VehicleState {
+    let e = log.frames[frame].ego;
+    VehicleState {
+        t,
+        x: e.x,
+        y: e.y,
+        heading: e.heading,
+        v: e.vx,
+        accel: e.ax,
+        steer: 0.0,
+        yaw_rate: e.yaw_rate,
+        yaw_accel: 0.0,
+    }
+}
+
+/// Agents of a log frame as metric boxes, in track order.
+pub fn frame_agents(log: &LogData, frame: usize) -> Vec<AgentBox> {
+    let mut v: Vec<AgentBox> = log
+        .boxes_of(frame)
+        .iter()
+        .filter_map(|b| {
+            let tr = log.tracks.get(b.track as usize)?;
+            Some(AgentBox {
+                track: b.track,
+                category: tr.category,
+                bx: OrientedBox {
+                    x: b.x,
+                    y: b.y,
+                    heading: b.yaw,
+                    length: b.length,
+                    width: b.width,
+                },
+                speed: b.vx.hypot(b.vy),
+            })
+        })
+        .collect();
+    v.sort_by_key(|a| a.track);
+    v
+}
+
+/// Simulates one scenario with `planner` and scores it.
+pub fn simulate(
+    log: &LogData,
+    map: &MapQuery<'_>,
+    spec: &ScenarioSpec,
+    planner: &mut dyn FnMut(&PlannerInput<'_>) -> Trajectory,
+    cfg: &SimConfig,
+) -> Result<ScenarioResult, EvalError> {
+    if log.frame_boxes.len() != log.frames.len() || log.frame_lights.len() != log.frames.len() {
+        return Err(EvalError::RangesMismatch {
+            log: log.meta.log_name.clone(),
+            ranges: log.frame_boxes.len().min(log.frame_lights.len()),
+            frames: log.frames.len(),
+        });
+    }
+    let frames = window_frames(log, spec.frame, cfg)?;
+    if frames.len() < 2 {
+        return Err(EvalError::WindowTooShort {
+            log: log.meta.log_name.clone(),
+            token: spec.token.clone(),
+            iterations: frames.len(),
+        });
+    }
+    let dt = cfg.dt;
+    let n = frames.len();
+    let expert: Vec<VehicleState> = frames
+        .iter()
+        .enumerate()
+        .map(|(i, &f)| expert_state(log, f, i as f64 * dt))
+        .collect();
+    let agents: Vec<Vec<AgentBox>> = frames.iter().map(|&f| frame_agents(log, f)).collect();
+    let route: &[i64] = log
+        .scenes
+        .get(log.frames[frames[0]].scene as usize)
+        .map_or(&[], |s| s.roadblock_ids.as_slice());
+    let replan_every = match cfg.rate {
+        PlannerRate::TenHz => 1,
+        PlannerRate::OneHz => 10,
+    };
+    let mut ego = Vec::with_capacity(n);
+    ego.push(expert[0]);
+    let mut traj: Option<Trajectory> = None;
+    for i in 0..n - 1 {
+        let cur = ego[i];
+        if i.is_multiple_of(replan_every) || traj.is_none() {
+            let input = PlannerInput {
+                iteration: i,
+                time_s: cur.t,
+                ego: cur,
+                history: &ego,
+                agents: &agents[i],
+                lights: log.lights_of(frames[i]),
+                map,
+                log,
+                frame: frames[i],
+                route_roadblocks: route,
+                params: cfg.params,
+            };
+            traj = Some(planner(&input));
+        }
+        let cmd = traj
+            .as_ref()
+            .map(|t| track(&cur, t, &cfg.lqr, &cfg.params))
+            .unwrap_or_default();
+        let mut next = step(&cur, cmd, dt, &cfg.params);
+        next.t = (i + 1) as f64 * dt;
+        ego.push(next);
+    }
+    let input = MetricInput {
+        map,
+        params: cfg.params,
+        ego: &ego,
+        expert: &expert,
+        agents: &agents,
+    };
+    let report = evaluate(&input);
+    let cls = report.scores.cls();
+    Ok(ScenarioResult {
+        log_name: log.meta.log_name.clone(),
+        token: spec.token.clone(),
+        scenario_type: spec.scenario_type.clone(),
+        ego,
+        expert,
+        report,
+        cls,
+    })
+}
+
+/// One scenario to run in a batch.
+#[derive(Debug, Clone, Copy)]
+pub struct SimJob<'a> {
+    /// Its log.
+    pub log: &'a LogData,
+    /// Its map.
+    pub map: &'a MapQuery<'a>,
+    /// Which scenario.
+    pub spec: &'a ScenarioSpec,
+}
+
+/// Runs many scenarios in parallel (rayon); results come back in `jobs` order, each with a
+/// fresh planner from `make_planner`, so the output does not depend on the thread count.
+pub fn simulate_many<F, P>(
+    jobs: &[SimJob<'_>],
+    cfg: &SimConfig,
+    make_planner: F,
+) -> Vec<Result<ScenarioResult, EvalError>>
+where
+    F: Fn() -> P + Sync,
+    P: FnMut(&PlannerInput<'_>) -> Trajectory,
+{
+    jobs.par_iter()
+        .map(|j| {
+            let mut p = make_planner();
+            simulate(j.log, j.map, j.spec, &mut p, cfg)
+        })
+        .collect()
+}

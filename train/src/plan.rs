@@ -1,0 +1,131 @@
+//! Inference: the transition model predicts the agents, the selector scores every mode, the
+//! generator rolls every mode out with the action means, and the rule-augmented selector picks.
+
+use burn::module::Module;
+use burn::tensor::Device;
+use burn::tensor::activation::softmax;
+use carp_cache::{Batch, Dims};
+
+use crate::config::{ModeType, TrainConfig};
+use crate::error::Result;
+use crate::model::Planner;
+use crate::rewards::DrivableFn;
+use crate::rollout::{ViewSpec, rollout};
+use crate::rule_selector::{RuleWeights, Selection, select};
+use crate::tensors::{BatchTensors, to_vec};
+
+/// Planner output for a batch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanOutput {
+    /// [B, N_mode, T', 3] candidate trajectories (anchor frame).
+    pub candidates: Vec<f32>,
+    /// [B, N_mode] mode probabilities.
+    pub mode_probs: Vec<f32>,
+    /// [B, N, T, 3] predicted agents.
+    pub agents: Vec<f32>,
+    /// Rule-augmented choice per sample.
+    pub selections: Vec<Selection>,
+    /// N_mode.
+    pub num_modes: usize,
+    /// T'.
+    pub steps: usize,
+}
+
+/// Plans every sample of `batch` with `planner` (switched to inference mode) on `dev`.
+pub fn plan(
+    planner: &Planner,
+    batch: &Batch,
+    cfg: &TrainConfig,
+    dev: &Device,
+    drivable: DrivableFn<'_>,
+) -> Result<PlanOutput> {
+    let d = Dims::from_config(&cfg.features);
+    let bt = BatchTensors::from_batch(batch, &d, &dev.clone().without_autodiff())?;
+    let p = planner.valid();
+    let pred = p.transition.forward(&bt);
+    let agents = to_vec(pred.clone());
+    let sel = p.selector.forward(&bt, None, None);
+    let probs = to_vec(softmax(sel.logits, 1));
+    let n_lat = if cfg.ablation.mode_type == ModeType::LonLat {
+        d.l
+    } else {
+        1
+    };
+    let nm = n_lat * d.lon;
+    let spec = ViewSpec::all_modes(batch.size, n_lat, d.lon);
+    let steps = cfg.ablation.horizon;
+    let enc = p.generator_encoders(cfg.ablation.backbone_sharing);
+    let ro = rollout(
+        &p.generator,
+        enc,
+        &bt,
+        &pred,
+        &spec,
+        steps,
+        cfg.features.future_step_s as f32,
+        None,
+    );
+    let candidates = to_vec(ro.trajectory());
+    let selections = (0..batch.size)
+        .map(|b| {
+            let c = &candidates[b * nm * steps * 3..(b + 1) * nm * steps * 3];
+            select(
+                batch,
+                b,
+                c,
+                steps,
+                &probs[b * nm..(b + 1) * nm],
+                &agents,
+                (d.n, d.h1, d.t),
+                cfg.features.future_step_s as f32,
+                drivable,
+                RuleWeights::default(),
+            )
+        })
+        .collect();
+    Ok(PlanOutput {
+        candidates,
+        mode_probs: probs,
+        agents,
+        selections,
+        num_modes: nm,
+        steps,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testkit;
+
+    #[test]
+    fn plans_every_mode_and_selects_a_valid_candidate() {
+        let _g = testkit::rng_lock();
+        let mut cfg = crate::config::TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.layers = 1;
+        cfg.model.heads = 2;
+        cfg.ablation.horizon = 4;
+        let dev = Device::flex();
+        let planner = Planner::new(&cfg, &dev);
+        let batch = testkit::synthetic_batch(&cfg.features, 2, 8);
+        let out = plan(&planner, &batch, &cfg, &dev, &testkit::drivable).unwrap();
+        assert_eq!(out.num_modes, 6);
+        assert_eq!(out.candidates.len(), 2 * 6 * 4 * 3);
+        for b in 0..2 {
+            let s: f32 = out.mode_probs[b * 6..(b + 1) * 6].iter().sum();
+            assert!((s - 1.0).abs() < 1e-5);
+            let sel = &out.selections[b];
+            match sel.index {
+                Some(i) => assert_eq!(
+                    sel.trajectory,
+                    out.candidates[(b * 6 + i) * 12..(b * 6 + i + 1) * 12].to_vec()
+                ),
+                None => assert!(sel.safe.iter().all(|s| !s)),
+            }
+        }
+    }
+}

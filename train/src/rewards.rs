@@ -1,0 +1,189 @@
+//! RL rewards per rollout step: negative displacement error to the expert plus a quality term of
+//! -1 when the ego box hits a predicted agent or leaves the drivable area (paper §3.4).
+
+use carp_cache::Batch;
+use carp_cache::batch::D_A;
+
+use crate::geometry::{OrientedBox, Pose};
+
+/// Drivable-area oracle in the sample's anchor frame: `(batch, sample, x, y) -> drivable`.
+/// The real one looks the point up in the location's map-pack raster; the testkit has a road strip.
+pub type DrivableFn<'a> = &'a (dyn Fn(&Batch, usize, f32, f32) -> bool + Sync);
+
+/// Which reward terms are on (ablation switches).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RewardTerms {
+    /// -displacement error.
+    pub displacement: bool,
+    /// -1 on collision.
+    pub collision: bool,
+    /// -1 off the drivable area.
+    pub drivable: bool,
+}
+
+/// Per-step reward and the events behind it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StepRewards {
+    /// [B, T'] rewards.
+    pub reward: Vec<f32>,
+    /// [B, T'] ego box overlaps a predicted agent.
+    pub collision: Vec<bool>,
+    /// [B, T'] ego footprint leaves the drivable area.
+    pub offroad: Vec<bool>,
+    /// [B, T'] displacement error to the expert (0 where the expert is invalid).
+    pub displacement: Vec<f32>,
+}
+
+/// Ego length and width from the last history frame (devkit Pacifica defaults when absent).
+pub fn ego_size(batch: &Batch, b: usize, h1: usize) -> (f32, f32) {
+    let o = (b * h1 + h1 - 1) * D_A;
+    let (l, w) = (batch.ego_history[o + 6], batch.ego_history[o + 7]);
+    if l > 0.0 && w > 0.0 {
+        (l, w)
+    } else {
+        (5.176, 2.297)
+    }
+}
+
+/// Predicted agent boxes of sample `b` at future step `t` (valid agents only).
+pub fn agent_boxes(
+    batch: &Batch,
+    pred: &[f32],
+    b: usize,
+    t: usize,
+    dims: (usize, usize, usize),
+) -> Vec<OrientedBox> {
+    let (n, h1, tt) = dims;
+    let mut out = Vec::new();
+    for i in 0..n {
+        if !batch.agents_mask[(b * n + i) * h1 + h1 - 1] {
+            continue;
+        }
+        let a = (((b * n + i) * h1) + h1 - 1) * D_A;
+        let p = ((b * n + i) * tt + t) * 3;
+        out.push(OrientedBox {
+            pose: Pose::new(pred[p], pred[p + 1], pred[p + 2]),
+            length: batch.agents[a + 6].max(0.1),
+            width: batch.agents[a + 7].max(0.1),
+        });
+    }
+    out
+}
+
+/// Rewards of ego rollouts `ego` ([B, T', 3], anchor frame, pose after step t) against the
+/// expert and the predicted agents `pred` ([B, N, T, 3]).
+pub fn step_rewards(
+    batch: &Batch,
+    ego: &[f32],
+    steps: usize,
+    pred: &[f32],
+    dims: (usize, usize, usize),
+    terms: RewardTerms,
+    drivable: DrivableFn<'_>,
+) -> StepRewards {
+    let (_, h1, tt) = dims;
+    let bsz = batch.size;
+    let mut r = StepRewards::default();
+    for b in 0..bsz {
+        let (el, ew) = ego_size(batch, b, h1);
+        for t in 0..steps {
+            let o = (b * steps + t) * 3;
+            let pose = Pose::new(ego[o], ego[o + 1], ego[o + 2]);
+            let g = (b * tt + t) * 3;
+            let de = if batch.ego_future_mask[b * tt + t] {
+                let (dx, dy) = (
+                    pose.x - batch.ego_future[g],
+                    pose.y - batch.ego_future[g + 1],
+                );
+                (dx * dx + dy * dy).sqrt()
+            } else {
+                0.0
+            };
+            let ego_box = OrientedBox {
+                pose,
+                length: el,
+                width: ew,
+            };
+            let coll = agent_boxes(batch, pred, b, t, dims)
+                .iter()
+                .any(|a| a.overlaps(&ego_box));
+            let off = ego_box
+                .corners()
+                .iter()
+                .any(|&(x, y)| !drivable(batch, b, x, y));
+            let mut rew = 0.0;
+            if terms.displacement {
+                rew -= de;
+            }
+            if (terms.collision && coll) || (terms.drivable && off) {
+                rew -= 1.0;
+            }
+            r.reward.push(rew);
+            r.collision.push(coll);
+            r.offroad.push(off);
+            r.displacement.push(de);
+        }
+    }
+    r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testkit;
+
+    #[test]
+    fn constructed_collision_and_offroad() {
+        let cfg = testkit::tiny_features();
+        let mut batch = testkit::synthetic_batch(&cfg, 1, 7);
+        let (n, h1, t) = (cfg.num_agents, cfg.history_frames, cfg.future_steps);
+        // Expert: straight along x at 1 m per step; ego size 4 x 2 (testkit).
+        for s in 0..t {
+            batch.ego_future[s * 3] = (s + 1) as f32;
+            batch.ego_future[s * 3 + 1] = 0.0;
+            batch.ego_future[s * 3 + 2] = 0.0;
+            batch.ego_future_mask[s] = true;
+        }
+        // One valid agent parked at x = 10 (size 4 x 2 in the testkit), all others invalid.
+        batch.agents_mask.iter_mut().for_each(|m| *m = false);
+        batch.agents_mask[h1 - 1] = true;
+        let a = (h1 - 1) * D_A;
+        batch.agents[a + 6] = 4.0;
+        batch.agents[a + 7] = 2.0;
+        let mut pred = vec![0.0f32; n * t * 3];
+        for s in 0..t {
+            pred[s * 3] = 10.0;
+        }
+        // Ego rollout (expert at (1,0), (2,0), (3,0)): step 0 at (1, 0): no error; step 1 at (7, 0):
+        // 5 m error and the ego front (9.0) passes the agent rear (8.0) -> collision; step 2 at
+        // (3, 3): 3 m error and the left corners at y = 4 leave the road |y| <= 3.5 -> off-road.
+        let ego = [1.0, 0.0, 0.0, 7.0, 0.0, 0.0, 3.0, 3.0, 0.0];
+        let drivable = |_: &Batch, _: usize, _x: f32, y: f32| y.abs() <= 3.5;
+        let all = RewardTerms {
+            displacement: true,
+            collision: true,
+            drivable: true,
+        };
+        let r = step_rewards(&batch, &ego, 3, &pred, (n, h1, t), all, &drivable);
+        assert_eq!(r.collision, vec![false, true, false]);
+        assert_eq!(r.offroad, vec![false, false, true]);
+        let want = [0.0, -5.0 - 1.0, -3.0 - 1.0];
+        for (got, want) in r.reward.iter().zip(want) {
+            assert!((got - want).abs() < 1e-5, "{:?}", r.reward);
+        }
+        let de_only = RewardTerms {
+            displacement: true,
+            collision: false,
+            drivable: false,
+        };
+        let r2 = step_rewards(&batch, &ego, 3, &pred, (n, h1, t), de_only, &drivable);
+        assert!((r2.reward[1] - -5.0).abs() < 1e-5 && (r2.reward[2] - -3.0).abs() < 1e-5);
+        let quality = RewardTerms {
+            displacement: false,
+            collision: true,
+            drivable: true,
+        };
+        let r3 = step_rewards(&batch, &ego, 3, &pred, (n, h1, t), quality, &drivable);
+        assert_eq!(r3.reward, vec![0.0, -1.0, -1.0]);
+    }
+}

@@ -1,0 +1,201 @@
+//! Autoregressive rollouts of the generator over the horizon: the views of every step (ego pose
+//! and velocity, agents at their predicted poses), the policy outputs and the poses reached.
+
+use burn::tensor::{Device, Tensor, TensorData};
+
+use crate::model::Encoders;
+use crate::model::generator::{Generator, StepOutput, apply_action};
+use crate::model::ivm::{IvmScene, ViewState};
+use crate::tensors::{BatchTensors, to_vec};
+
+/// Which rollout views to run: one per (sample, mode) pair.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewSpec {
+    /// [X] sample index.
+    pub batch_idx: Vec<i64>,
+    /// [X] route (lateral mode).
+    pub route_idx: Vec<i64>,
+    /// [X] longitudinal scalar j / N_lon.
+    pub lon: Vec<f32>,
+    /// [X] 1 keep the route, 0 mode dropout.
+    pub route_keep: Vec<f32>,
+    /// [X] 1 keep the ego history, 0 ego-history dropout.
+    pub hist_keep: Vec<f32>,
+}
+
+impl ViewSpec {
+    /// Views of the positive mode of every sample (mode -1 -> route 0, its lon mode).
+    pub fn positive(bt: &BatchTensors, n_lon: usize) -> Self {
+        let b = bt.size;
+        Self {
+            batch_idx: (0..b as i64).collect(),
+            route_idx: bt.mode_lat.iter().map(|&l| l.max(0)).collect(),
+            lon: bt
+                .mode_lon
+                .iter()
+                .map(|&j| j.max(0) as f32 / n_lon as f32)
+                .collect(),
+            route_keep: vec![1.0; b],
+            hist_keep: vec![1.0; b],
+        }
+    }
+
+    /// Views of every mode of every sample, mode-major within a sample (x = b * N_mode + k).
+    pub fn all_modes(b: usize, n_lat: usize, n_lon: usize) -> Self {
+        let mut s = Self {
+            batch_idx: vec![],
+            route_idx: vec![],
+            lon: vec![],
+            route_keep: vec![],
+            hist_keep: vec![],
+        };
+        for i in 0..b {
+            for l in 0..n_lat {
+                for j in 0..n_lon {
+                    s.batch_idx.push(i as i64);
+                    s.route_idx.push(l as i64);
+                    s.lon.push(j as f32 / n_lon as f32);
+                    s.route_keep.push(1.0);
+                    s.hist_keep.push(1.0);
+                }
+            }
+        }
+        s
+    }
+}
+
+/// What a rollout produced, step by step.
+#[derive(Debug, Clone)]
+pub struct Rollout {
+    /// Views the policy saw at each step.
+    pub views: Vec<ViewState>,
+    /// Policy outputs at each step.
+    pub outputs: Vec<StepOutput>,
+    /// Actions taken at each step [X, 3].
+    pub actions: Vec<Tensor<2>>,
+    /// Poses reached after each step [X, 3] (anchor frame).
+    pub poses: Vec<Tensor<2>>,
+}
+
+impl Rollout {
+    /// Poses as one tensor [X, T', 3].
+    pub fn trajectory(&self) -> Tensor<3> {
+        Tensor::stack(self.poses.clone(), 1)
+    }
+}
+
+fn f1(v: &[f32], dev: &Device) -> Tensor<1> {
+    Tensor::from_data(TensorData::new(v.to_vec(), [v.len()]), dev)
+}
+
+/// Rolls the generator out for `steps` steps. `pred` [B, N, T, 3] are the frozen transition
+/// model's agent futures; `noise` (standard normals [X, steps, 3] row-major) samples the actions,
+/// `None` takes the means (IL, inference).
+#[allow(clippy::too_many_arguments)]
+pub fn rollout(
+    gen_: &Generator,
+    enc: &Encoders,
+    bt: &BatchTensors,
+    pred: &Tensor<4>,
+    spec: &ViewSpec,
+    steps: usize,
+    dt: f32,
+    noise: Option<&[f32]>,
+) -> Rollout {
+    let dev = bt.ego_history.device();
+    let scene = IvmScene::new(bt);
+    let x = spec.batch_idx.len();
+    let bidx = crate::tensors::i1(&spec.batch_idx, &dev);
+    let [b, h1, _] = bt.ego_history.dims();
+    let [_, n, _, _] = bt.agents.dims();
+    let last = bt
+        .ego_history
+        .clone()
+        .slice([0..b, h1 - 1..h1, 0..6])
+        .reshape([b, 6]);
+    let eh = last
+        .clone()
+        .slice([0..b, 3..4])
+        .atan2(last.clone().slice([0..b, 2..3]));
+    let mut ego =
+        Tensor::cat(vec![last.clone().slice([0..b, 0..2]), eh], 1).select(0, bidx.clone());
+    let mut vel = last.slice([0..b, 4..6]).select(0, bidx.clone());
+    let alast = bt
+        .agents
+        .clone()
+        .slice([0..b, 0..n, h1 - 1..h1, 0..6])
+        .reshape([b, n, 6]);
+    let ah = alast
+        .clone()
+        .slice([0..b, 0..n, 3..4])
+        .atan2(alast.clone().slice([0..b, 0..n, 2..3]));
+    let mut a_pose = Tensor::cat(vec![alast.clone().slice([0..b, 0..n, 0..2]), ah], 2);
+    let mut a_vel = alast.slice([0..b, 0..n, 4..6]);
+    let (lon, rk, hk) = (
+        f1(&spec.lon, &dev),
+        f1(&spec.route_keep, &dev),
+        f1(&spec.hist_keep, &dev),
+    );
+    let mut out = Rollout {
+        views: vec![],
+        outputs: vec![],
+        actions: vec![],
+        poses: vec![],
+    };
+    for t in 0..steps {
+        if t > 0 {
+            let p: Tensor<3> = pred
+                .clone()
+                .slice([0..b, 0..n, t - 1..t, 0..3])
+                .reshape([b, n, 3]);
+            a_vel = (p.clone().slice([0..b, 0..n, 0..2])
+                - a_pose.clone().slice([0..b, 0..n, 0..2]))
+            .div_scalar(dt);
+            a_pose = p;
+        }
+        let view = ViewState {
+            batch_idx: spec.batch_idx.clone(),
+            route_idx: spec.route_idx.clone(),
+            ego_pose: ego.clone(),
+            ego_vel: vel.clone(),
+            agent_pose: a_pose.clone().select(0, bidx.clone()),
+            agent_vel: a_vel.clone().select(0, bidx.clone()),
+        };
+        let o = gen_.step(enc, &scene, &view, lon.clone(), rk.clone(), hk.clone());
+        let action = match noise {
+            Some(z) => {
+                let zt: Vec<f32> = (0..x)
+                    .flat_map(|i| z[(i * steps + t) * 3..(i * steps + t) * 3 + 3].to_vec())
+                    .collect();
+                let zt = Tensor::<2>::from_data(TensorData::new(zt, [x, 3]), &dev);
+                (o.mean.clone() + o.log_std.clone().exp() * zt).detach()
+            }
+            None => o.mean.clone(),
+        };
+        let next = apply_action(ego.clone(), action.clone(), gen_.ivm.transform);
+        vel = (next.clone().slice([0..x, 0..2]) - ego.slice([0..x, 0..2])).div_scalar(dt);
+        ego = next.clone();
+        out.views.push(view);
+        out.outputs.push(o);
+        out.actions.push(action);
+        out.poses.push(next);
+    }
+    out
+}
+
+/// Moves a view set to another device through the host (e.g. a no-grad rollout to the
+/// autodiff device of the update).
+pub fn view_to_device(v: &ViewState, dev: &Device) -> ViewState {
+    let mv2 =
+        |t: &Tensor<2>| Tensor::<2>::from_data(TensorData::new(to_vec(t.clone()), t.dims()), dev);
+    let mv3 =
+        |t: &Tensor<3>| Tensor::<3>::from_data(TensorData::new(to_vec(t.clone()), t.dims()), dev);
+    ViewState {
+        batch_idx: v.batch_idx.clone(),
+        route_idx: v.route_idx.clone(),
+        ego_pose: mv2(&v.ego_pose),
+        ego_vel: mv2(&v.ego_vel),
+        agent_pose: mv3(&v.agent_pose),
+        agent_vel: mv3(&v.agent_vel),
+    }
+}

@@ -1,0 +1,604 @@
+//! The training loop of Algorithm 1 (stage 1: transition model; stage 2: selector + generator by
+//! IL or PPO), with metrics, atomic checkpoints, resume after a kill, reduce-on-plateau on the
+//! validation loss, and the throughput benchmark the CLI calls.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::tensor::{Device, Tensor};
+use carp_cache::{Batch, Dims};
+
+use crate::checkpoint::{self, Optimizer, TrainState};
+use crate::config::{Stage, TrainConfig};
+use crate::error::{Result, TrainError};
+use crate::il::{
+    DropoutDraw, LossValues, frozen_predictions, il_generator_loss, selector_loss, transition_loss,
+};
+use crate::metrics::{MetricRecord, MetricsLog};
+use crate::model::Planner;
+use crate::rewards::DrivableFn;
+use crate::rl::{collect, ppo_loss};
+use crate::rng::Rng;
+use crate::schedule::ReduceOnPlateau;
+use crate::tensors::{BatchTensors, check_batch, scalar};
+
+/// A data item: a batch or the loader's error message.
+pub type BatchResult = std::result::Result<Batch, String>;
+
+/// Where and how to run.
+pub struct TrainOptions<'a> {
+    /// Run folder (metrics.jsonl, checkpoints/, config.yaml).
+    pub out_dir: PathBuf,
+    /// Device (plain; autodiff is enabled internally).
+    pub device: Device,
+    /// Drivable-area oracle for the RL reward.
+    pub drivable: DrivableFn<'a>,
+    /// Continue from the run's latest checkpoint when there is one.
+    pub resume: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainReport {
+    /// Optimiser steps done in total.
+    pub steps: u64,
+    /// Epochs completed.
+    pub epochs: usize,
+    /// Final learning rate.
+    pub lr: f64,
+    /// Training loss of every step.
+    pub losses: Vec<f32>,
+    /// Validation loss of every epoch.
+    pub val_losses: Vec<f32>,
+    /// Mean RL reward of every step (RL stage only).
+    pub rewards: Vec<f32>,
+    /// Newest checkpoint.
+    pub checkpoint: Option<PathBuf>,
+}
+
+/// Progress callback payload.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Progress {
+    /// Global step.
+    pub step: u64,
+    /// Epoch.
+    pub epoch: usize,
+    /// Step loss.
+    pub loss: f32,
+}
+
+fn optimizer(cfg: &TrainConfig) -> Optimizer {
+    let t = &cfg.training;
+    AdamWConfig::new()
+        .with_beta_1(t.beta1 as f32)
+        .with_beta_2(t.beta2 as f32)
+        .with_epsilon(t.adam_eps as f32)
+        .with_weight_decay(t.weight_decay as f32)
+        .init()
+}
+
+fn stage_name(s: Stage) -> &'static str {
+    match s {
+        Stage::Transition => "transition",
+        Stage::Il => "il",
+        Stage::Rl => "rl",
+    }
+}
+
+/// One training step's loss on the autodiff planner.
+#[allow(clippy::too_many_arguments)]
+fn step_loss(
+    planner: &Planner,
+    old: &Planner,
+    batch: &Batch,
+    cfg: &TrainConfig,
+    dev: &Device,
+    dev_ad: &Device,
+    rng: &mut Rng,
+    drivable: DrivableFn<'_>,
+) -> Result<(Tensor<1>, LossValues)> {
+    let d = Dims::from_config(&cfg.features);
+    let bt = BatchTensors::from_batch(batch, &d, dev_ad)?;
+    if cfg.training.stage == Stage::Transition {
+        return Ok(transition_loss(planner, &bt));
+    }
+    let drop = DropoutDraw::draw(cfg, batch.size, d.l, rng, true);
+    let bt_plain = BatchTensors::from_batch(batch, &d, dev)?;
+    let (pred_ad, pred_host) = frozen_predictions(planner, &bt_plain, dev_ad);
+    let (sel, mut vals) = selector_loss(planner, &bt, cfg, &drop);
+    let (gen_, gvals) = if cfg.training.stage == Stage::Il {
+        il_generator_loss(planner, &bt, &pred_ad, cfg, &drop)
+    } else {
+        let pred_plain = Tensor::from_data(
+            burn::tensor::TensorData::new(pred_host.clone(), pred_ad.dims()),
+            dev,
+        );
+        let exp = collect(
+            old,
+            &bt_plain,
+            batch,
+            &pred_plain,
+            &pred_host,
+            cfg,
+            &drop,
+            rng,
+            drivable,
+        );
+        ppo_loss(planner, &bt, &exp, cfg)
+    };
+    vals.extend(gvals);
+    Ok((sel + gen_, vals))
+}
+
+/// Validation loss of the stage (no dropout, means for the generator).
+pub fn validation_loss(
+    planner: &Planner,
+    batch: &Batch,
+    cfg: &TrainConfig,
+    dev: &Device,
+) -> Result<f32> {
+    let d = Dims::from_config(&cfg.features);
+    let bt = BatchTensors::from_batch(batch, &d, dev)?;
+    let p = planner.valid();
+    if cfg.training.stage == Stage::Transition {
+        return Ok(scalar(transition_loss(&p, &bt).0));
+    }
+    let mut rng = Rng::new(0);
+    let drop = DropoutDraw::draw(cfg, batch.size, d.l, &mut rng, false);
+    let (pred, _) = frozen_predictions(&p, &bt, dev);
+    let (s, _) = selector_loss(&p, &bt, cfg, &drop);
+    let (g, _) = il_generator_loss(&p, &bt, &pred, cfg, &drop);
+    Ok(scalar(s) + scalar(g))
+}
+
+/// Trains per `cfg.training.stage`. `batches(epoch)` yields that epoch's training batches,
+/// `val()` the validation batches (an empty set skips the plateau schedule).
+pub fn train<F, I, V, J>(
+    cfg: &TrainConfig,
+    opts: &TrainOptions<'_>,
+    mut batches: F,
+    mut val: V,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<TrainReport>
+where
+    F: FnMut(usize) -> I,
+    I: IntoIterator<Item = BatchResult>,
+    V: FnMut() -> J,
+    J: IntoIterator<Item = BatchResult>,
+{
+    cfg.validate().map_err(|m| TrainError::Config {
+        path: "<config>".into(),
+        message: m,
+    })?;
+    let dims = Dims::from_config(&cfg.features);
+    let dev = opts.device.clone().without_autodiff();
+    let dev_ad = dev.clone().autodiff();
+    let run = &opts.out_dir;
+    std::fs::create_dir_all(run).map_err(|e| TrainError::io(run, e))?;
+    std::fs::write(run.join("config.yaml"), cfg.to_yaml())
+        .map_err(|e| TrainError::io(run.join("config.yaml"), e))?;
+    dev_ad.seed(cfg.training.seed);
+    let mut planner = Planner::new(cfg, &dev_ad);
+    if let Some(init) = &cfg.training.init_from {
+        planner = checkpoint::load_model(Path::new(init), planner)?;
+    }
+    let mut optim = optimizer(cfg);
+    let mut state = TrainState {
+        step: 0,
+        epoch: 0,
+        batch_in_epoch: 0,
+        rng: Rng::new(cfg.training.seed),
+        schedule: ReduceOnPlateau::new(
+            cfg.training.lr,
+            cfg.training.plateau_factor,
+            cfg.training.plateau_patience,
+            cfg.training.min_lr,
+        ),
+        metrics_len: 0,
+        config_hash: cfg.hash_hex(),
+        losses: vec![],
+        val_losses: vec![],
+    };
+    let mut rewards = Vec::new();
+    if opts.resume
+        && let Some(dir) = checkpoint::latest(run)?
+    {
+        let (p, o, s) = checkpoint::load(&dir, planner, optim)?;
+        if s.config_hash != state.config_hash {
+            return Err(TrainError::ckpt(
+                &dir,
+                "checkpoint was written with a different config",
+            ));
+        }
+        planner = p;
+        optim = o;
+        state = s;
+    }
+    let mut log = MetricsLog::open(&run.join("metrics.jsonl"), state.metrics_len)?;
+    let mut old = planner.valid();
+    let mut last_ckpt = None;
+    let stage = stage_name(cfg.training.stage);
+    let max_steps = if cfg.training.max_steps == 0 {
+        u64::MAX
+    } else {
+        cfg.training.max_steps
+    };
+    'epochs: while state.epoch < cfg.training.epochs {
+        let epoch = state.epoch;
+        for (i, item) in batches(epoch).into_iter().enumerate() {
+            if i < state.batch_in_epoch {
+                continue;
+            }
+            if state.step >= max_steps {
+                break 'epochs;
+            }
+            let batch = item.map_err(TrainError::Data)?;
+            check_batch(&batch, &dims)?;
+            let t0 = Instant::now();
+            // Dropout draws from the device RNG: reseed per step so a resumed run matches.
+            dev_ad.seed(cfg.training.seed ^ state.step.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+            if cfg.training.stage == Stage::Rl && state.step.is_multiple_of(cfg.ppo.update_interval)
+            {
+                old = planner.valid();
+            }
+            let (loss, vals) = step_loss(
+                &planner,
+                &old,
+                &batch,
+                cfg,
+                &dev,
+                &dev_ad,
+                &mut state.rng,
+                opts.drivable,
+            )?;
+            let lv = scalar(loss.clone());
+            if !lv.is_finite() {
+                return Err(TrainError::NonFinite {
+                    what: "loss".into(),
+                    step: state.step,
+                });
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &planner);
+            planner = optim.step(state.schedule.lr, planner, grads);
+            state.step += 1;
+            state.batch_in_epoch = i + 1;
+            state.losses.push(lv);
+            if let Some((_, r)) = vals.iter().find(|(k, _)| *k == "reward_mean") {
+                rewards.push(*r);
+            }
+            let sps = batch.size as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+            log.write(&MetricRecord {
+                kind: "step",
+                stage: stage.into(),
+                step: state.step,
+                epoch,
+                lr: state.schedule.lr,
+                loss: lv,
+                samples_per_s: sps,
+                terms: vals.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+            })?;
+            progress(&Progress {
+                step: state.step,
+                epoch,
+                loss: lv,
+            });
+            if cfg.training.checkpoint_every > 0
+                && state.step.is_multiple_of(cfg.training.checkpoint_every)
+            {
+                state.metrics_len = log.len();
+                last_ckpt = Some(checkpoint::save(run, &planner, &optim, &state)?);
+            }
+        }
+        // Epoch end: validation + plateau schedule.
+        let mut vsum = 0.0f64;
+        let mut vn = 0usize;
+        for item in val() {
+            let b = item.map_err(TrainError::Data)?;
+            vsum += validation_loss(&planner, &b, cfg, &dev)? as f64;
+            vn += 1;
+        }
+        if vn > 0 {
+            let vl = (vsum / vn as f64) as f32;
+            state.val_losses.push(vl);
+            state.schedule.step(vl as f64);
+            log.write(&MetricRecord {
+                kind: "epoch",
+                stage: stage.into(),
+                step: state.step,
+                epoch,
+                lr: state.schedule.lr,
+                loss: vl,
+                samples_per_s: 0.0,
+                terms: vec![],
+            })?;
+        }
+        state.epoch += 1;
+        state.batch_in_epoch = 0;
+        state.metrics_len = log.len();
+        last_ckpt = Some(checkpoint::save(run, &planner, &optim, &state)?);
+    }
+    if last_ckpt.is_none() || state.batch_in_epoch > 0 {
+        state.metrics_len = log.len();
+        last_ckpt = Some(checkpoint::save(run, &planner, &optim, &state)?);
+    }
+    Ok(TrainReport {
+        steps: state.step,
+        epochs: state.epoch,
+        lr: state.schedule.lr,
+        losses: state.losses,
+        val_losses: state.val_losses,
+        rewards,
+        checkpoint: last_ckpt,
+    })
+}
+
+/// Samples per second of `steps` IL steps and `steps` RL steps (selector + generator, full
+/// backward + AdamW) on `batch` at `cfg`'s model size, on `device`.
+pub fn bench_throughput(
+    cfg: &TrainConfig,
+    batch: &Batch,
+    steps: usize,
+    device: &Device,
+    drivable: DrivableFn<'_>,
+) -> Result<(f64, f64)> {
+    let dims = Dims::from_config(&cfg.features);
+    check_batch(batch, &dims)?;
+    let dev = device.clone().without_autodiff();
+    let dev_ad = dev.clone().autodiff();
+    dev_ad.seed(cfg.training.seed);
+    let mut rates = [0.0f64; 2];
+    for (k, stage) in [Stage::Il, Stage::Rl].into_iter().enumerate() {
+        let mut c = cfg.clone();
+        c.training.stage = stage;
+        let mut planner = Planner::new(&c, &dev_ad);
+        let mut optim = optimizer(&c);
+        let mut rng = Rng::new(c.training.seed);
+        let old = planner.valid();
+        let mut run_step = |planner: Planner| -> Result<Planner> {
+            let (loss, _) =
+                step_loss(&planner, &old, batch, &c, &dev, &dev_ad, &mut rng, drivable)?;
+            let grads = GradientsParams::from_grads(loss.backward(), &planner);
+            let p = optim.step(c.training.lr, planner, grads);
+            let _ = dev.sync();
+            Ok(p)
+        };
+        planner = run_step(planner)?; // warm-up
+        let t0 = Instant::now();
+        for _ in 0..steps.max(1) {
+            planner = run_step(planner)?;
+        }
+        rates[k] = (batch.size * steps.max(1)) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+    }
+    Ok((rates[0], rates[1]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testkit;
+
+    pub(crate) fn tiny_cfg(stage: Stage) -> TrainConfig {
+        let mut c = TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        c.model.d_model = 16;
+        c.model.layers = 1;
+        c.model.heads = 2;
+        c.model.dropout = 0.0;
+        c.training.stage = stage;
+        c.training.batch_size = 4;
+        c.training.lr = 3e-3;
+        c.training.epochs = 1;
+        c.training.checkpoint_every = 0;
+        c.ablation.horizon = 4;
+        c
+    }
+
+    fn run(cfg: &TrainConfig, dir: &Path, batches: &[Batch], resume: bool) -> TrainReport {
+        let opts = TrainOptions {
+            out_dir: dir.to_path_buf(),
+            device: Device::flex(),
+            drivable: &testkit::drivable,
+            resume,
+        };
+        let b = batches.to_vec();
+        train(
+            cfg,
+            &opts,
+            move |_| b.clone().into_iter().map(Ok),
+            Vec::new,
+            &mut |_| {},
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn smoke_all_stages() {
+        let _g = testkit::rng_lock();
+        let dir = tempfile::tempdir().unwrap();
+        let batch = testkit::synthetic_batch(&testkit::tiny_features(), 4, 1);
+        for stage in [Stage::Transition, Stage::Il, Stage::Rl] {
+            let cfg = tiny_cfg(stage);
+            let r = run(
+                &cfg,
+                &dir.path().join(stage_name(stage)),
+                &[batch.clone(), batch.clone()],
+                false,
+            );
+            assert_eq!(r.steps, 2);
+            assert!(
+                r.losses.iter().all(|l| l.is_finite()),
+                "{stage:?} {:?}",
+                r.losses
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod training_tests {
+    use super::tests::tiny_cfg;
+    use super::*;
+    use crate::testkit;
+
+    fn opts(dir: &Path, resume: bool) -> TrainOptions<'static> {
+        TrainOptions {
+            out_dir: dir.to_path_buf(),
+            device: Device::flex(),
+            drivable: &testkit::drivable,
+            resume,
+        }
+    }
+
+    fn run_n(
+        cfg: &TrainConfig,
+        dir: &Path,
+        batches: Vec<Batch>,
+        epochs: usize,
+        resume: bool,
+    ) -> TrainReport {
+        let _g = testkit::rng_lock();
+        let mut c = cfg.clone();
+        c.training.epochs = epochs;
+        train(
+            &c,
+            &opts(dir, resume),
+            move |_| batches.clone().into_iter().map(Ok),
+            Vec::new,
+            &mut |_| {},
+        )
+        .unwrap()
+    }
+
+    /// Stage 1 then stage 2 on a fixed batch; returns (stage-2 report).
+    fn two_stage(stage: Stage, steps: usize, dir: &Path) -> TrainReport {
+        let batch = testkit::synthetic_batch(&testkit::tiny_features(), 4, 5);
+        let mut tc = tiny_cfg(Stage::Transition);
+        tc.training.lr = 1e-2;
+        let t = run_n(&tc, &dir.join("tm"), vec![batch.clone(); 40], 1, false);
+        assert!(
+            t.losses.last().unwrap() < &(t.losses[0] * 0.5),
+            "transition {:?}",
+            t.losses
+        );
+        let mut c = tiny_cfg(stage);
+        c.training.init_from = Some(t.checkpoint.unwrap().display().to_string());
+        c.training.lr = 3e-3;
+        c.ablation.mode_dropout = false;
+        run_n(&c, &dir.join("s2"), vec![batch; steps], 1, false)
+    }
+
+    #[test]
+    fn il_overfits_a_tiny_batch() {
+        let dir = tempfile::tempdir().unwrap();
+        let r = two_stage(Stage::Il, 60, dir.path());
+        let (first, last) = (r.losses[0], *r.losses.last().unwrap());
+        assert!(last < first * 0.3, "IL loss {first} -> {last}");
+    }
+
+    #[test]
+    fn rl_mean_reward_rises() {
+        let dir = tempfile::tempdir().unwrap();
+        let r = two_stage(Stage::Rl, 120, dir.path());
+        let head: f32 = r.rewards[..10].iter().sum::<f32>() / 10.0;
+        let tail: f32 = r.rewards[r.rewards.len() - 10..].iter().sum::<f32>() / 10.0;
+        // Rewards are negative (displacement error + penalties): the penalty must shrink by half.
+        assert!(
+            head < 0.0 && tail > head * 0.5,
+            "reward {head} -> {tail} {:?}",
+            r.rewards
+        );
+    }
+
+    #[test]
+    fn same_seed_same_losses_and_resume_matches() {
+        let batches: Vec<Batch> = (0..6)
+            .map(|s| testkit::synthetic_batch(&testkit::tiny_features(), 4, s))
+            .collect();
+        let mut cfg = tiny_cfg(Stage::Il);
+        cfg.model.dropout = 0.1;
+        cfg.ablation.ego_history_dropout = true;
+        let dir = tempfile::tempdir().unwrap();
+        let a = run_n(&cfg, &dir.path().join("a"), batches.clone(), 2, false);
+        let b = run_n(&cfg, &dir.path().join("b"), batches.clone(), 2, false);
+        assert_eq!(a.losses, b.losses);
+        assert_eq!(a.losses.len(), 12);
+        // Kill after 4 steps (a checkpoint every 2), then resume to the end.
+        let mut c2 = cfg.clone();
+        c2.training.checkpoint_every = 2;
+        let full = run_n(&c2, &dir.path().join("full"), batches.clone(), 2, false);
+        assert_eq!(full.losses, a.losses);
+        let mut killed = c2.clone();
+        killed.training.max_steps = 5; // stops after step 5; the last checkpoint is step 4 ...
+        let p = dir.path().join("k");
+        run_n(&killed, &p, batches.clone(), 2, false);
+        // ... but the finished run also checkpointed step 5 on exit; drop it to mimic a kill.
+        std::fs::remove_dir_all(p.join("checkpoints/step-00000005")).unwrap();
+        std::fs::write(p.join("checkpoints/latest"), "step-00000004").unwrap();
+        let resumed = run_n(&c2, &p, batches, 2, true);
+        assert_eq!(resumed.losses, a.losses);
+        let lines = std::fs::read_to_string(p.join("metrics.jsonl")).unwrap();
+        assert_eq!(
+            lines
+                .lines()
+                .filter(|l| l.contains("\"kind\":\"step\""))
+                .count(),
+            12
+        );
+    }
+
+    #[test]
+    fn checkpoint_round_trip_gives_same_outputs() {
+        let _g = testkit::rng_lock();
+        let mut cfg = tiny_cfg(Stage::Il);
+        cfg.training.seed = 3;
+        let dev = Device::flex();
+        let p = Planner::new(&cfg, &dev);
+        let batch = testkit::synthetic_batch(&cfg.features, 2, 9);
+        let dir = tempfile::tempdir().unwrap();
+        let st = TrainState {
+            step: 7,
+            epoch: 0,
+            batch_in_epoch: 0,
+            rng: Rng::new(1),
+            schedule: ReduceOnPlateau::new(1e-3, 0.3, 0, 0.0),
+            metrics_len: 0,
+            config_hash: cfg.hash_hex(),
+            losses: vec![],
+            val_losses: vec![],
+        };
+        let ck = checkpoint::save(dir.path(), &p, &optimizer(&cfg), &st).unwrap();
+        let mut other = cfg.clone();
+        other.training.seed = 99;
+        let fresh = Planner::new(&other, &dev);
+        let before = validation_loss(&fresh, &batch, &cfg, &dev).unwrap();
+        let (loaded, _, st2) = checkpoint::load(&ck, fresh, optimizer(&cfg)).unwrap();
+        assert_eq!(st2, st);
+        let want = validation_loss(&p, &batch, &cfg, &dev).unwrap();
+        assert_eq!(validation_loss(&loaded, &batch, &cfg, &dev).unwrap(), want);
+        assert_ne!(before, want);
+        assert_eq!(checkpoint::latest(dir.path()).unwrap(), Some(ck));
+    }
+
+    #[test]
+    fn batch_that_does_not_fit_is_refused() {
+        let cfg = tiny_cfg(Stage::Il);
+        let mut other = testkit::tiny_features();
+        other.num_agents = 5;
+        let batch = testkit::synthetic_batch(&other, 2, 1);
+        let dir = tempfile::tempdir().unwrap();
+        let _g = testkit::rng_lock();
+        let e = train(
+            &cfg,
+            &opts(dir.path(), false),
+            |_| vec![Ok(batch.clone())],
+            Vec::new,
+            &mut |_| {},
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("`agents`"), "{e}");
+    }
+}
