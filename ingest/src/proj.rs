@@ -55,7 +55,11 @@ impl UtmZone {
     }
 
     fn false_northing(&self) -> f64 {
-        if self.north { 0.0 } else { FALSE_NORTHING_SOUTH }
+        if self.north {
+            0.0
+        } else {
+            FALSE_NORTHING_SOUTH
+        }
     }
 }
 

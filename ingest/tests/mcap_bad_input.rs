@@ -9,20 +9,35 @@ use carp_ingest::mcap::{export_log_mcap, read_mcap_log, read_mcap_summary};
 use mcapfix::*;
 
 fn ego_chan() -> Chan<'static> {
-    Chan { topic: "/ego/pose", schema: "carp.EgoState", encoding: "json" }
+    Chan {
+        topic: "/ego/pose",
+        schema: "carp.EgoState",
+        encoding: "json",
+    }
 }
 
 fn ego_msgs(offsets_us: &[i64]) -> Vec<(usize, u64, String)> {
     offsets_us
         .iter()
-        .map(|o| (0, ((T0 + o) * 1000) as u64, ego_state_json(T0 + o, 1.0, 2.0, 0.0)))
+        .map(|o| {
+            (
+                0,
+                ((T0 + o) * 1000) as u64,
+                ego_state_json(T0 + o, 1.0, 2.0, 0.0),
+            )
+        })
         .collect()
 }
 
 /// (topic, index, message) of an `Mcap` error, after checking it names `path`.
 fn mcap_err(e: IngestError, path: &std::path::Path) -> (String, Option<u64>, String) {
     match e {
-        IngestError::Mcap { path: p, topic, index, message } => {
+        IngestError::Mcap {
+            path: p,
+            topic,
+            index,
+            message,
+        } => {
             assert_eq!(p, path);
             (topic, index, message)
         }
@@ -46,7 +61,10 @@ fn every_truncation_of_an_export_is_an_error_not_a_panic() {
     }
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
     let msg = read_mcap_log(&cut).unwrap_err().to_string();
-    assert!(msg.contains("cut.mcap") && msg.contains("truncated"), "{msg}");
+    assert!(
+        msg.contains("cut.mcap") && msg.contains("truncated"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -81,39 +99,76 @@ fn not_an_mcap_and_missing_file() {
 fn unknown_schema_on_ego_topic_names_topic_and_index() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("x.mcap");
-    let chans = [Chan { topic: "/ego/pose", schema: "acme.Odometry", encoding: "json" }];
+    let chans = [Chan {
+        topic: "/ego/pose",
+        schema: "acme.Odometry",
+        encoding: "json",
+    }];
     raw_mcap(&p, &chans, &ego_msgs(&[0, 50_000]), None);
     let (topic, index, message) = mcap_err(read_mcap_log(&p).unwrap_err(), &p);
     assert_eq!((topic.as_str(), index), ("/ego/pose", Some(0)));
     assert!(message.contains("acme.Odometry"), "{message}");
     let shown = read_mcap_summary(&p).unwrap_err().to_string();
-    assert!(shown.contains("x.mcap") && shown.contains("`/ego/pose` message 0"), "{shown}");
+    assert!(
+        shown.contains("x.mcap") && shown.contains("`/ego/pose` message 0"),
+        "{shown}"
+    );
 }
 
 #[test]
 fn wrong_encoding_and_wrong_schema_on_objects() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("x.mcap");
-    let chans = [ego_chan(), Chan { topic: "/objects", schema: "carp.TrackedObjects", encoding: "cdr" }];
+    let chans = [
+        ego_chan(),
+        Chan {
+            topic: "/objects",
+            schema: "carp.TrackedObjects",
+            encoding: "cdr",
+        },
+    ];
     let mut msgs = ego_msgs(&[0]);
     msgs.push((1, 0, "{}".into()));
     raw_mcap(&p, &chans, &msgs, None);
     let (topic, index, message) = mcap_err(read_mcap_log(&p).unwrap_err(), &p);
     assert_eq!((topic.as_str(), index), ("/objects", Some(0)));
     assert!(message.contains("cdr"));
-    let chans = [ego_chan(), Chan { topic: "/traffic_lights", schema: "carp.TrackedObjects", encoding: "json" }];
+    let chans = [
+        ego_chan(),
+        Chan {
+            topic: "/traffic_lights",
+            schema: "carp.TrackedObjects",
+            encoding: "json",
+        },
+    ];
     raw_mcap(&p, &chans, &msgs, None);
     let (topic, _, message) = mcap_err(read_mcap_log(&p).unwrap_err(), &p);
     assert_eq!(topic, "/traffic_lights");
-    assert!(message.contains("unknown schema `carp.TrackedObjects`"), "{message}");
+    assert!(
+        message.contains("unknown schema `carp.TrackedObjects`"),
+        "{message}"
+    );
 }
 
 #[test]
 fn missing_ego_topic_and_empty_ego_topic() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("x.mcap");
-    let chans = [Chan { topic: "/objects", schema: "carp.TrackedObjects", encoding: "json" }];
-    raw_mcap(&p, &chans, &[(0, 0, r#"{"timestamp":{"sec":0,"nsec":0},"objects":[]}"#.into())], None);
+    let chans = [Chan {
+        topic: "/objects",
+        schema: "carp.TrackedObjects",
+        encoding: "json",
+    }];
+    raw_mcap(
+        &p,
+        &chans,
+        &[(
+            0,
+            0,
+            r#"{"timestamp":{"sec":0,"nsec":0},"objects":[]}"#.into(),
+        )],
+        None,
+    );
     let (topic, index, message) = mcap_err(read_mcap_log(&p).unwrap_err(), &p);
     assert_eq!((topic.as_str(), index), ("/ego/pose", None));
     assert!(message.contains("missing"), "{message}");
@@ -126,7 +181,12 @@ fn missing_ego_topic_and_empty_ego_topic() {
 fn out_of_order_and_duplicate_ego_timestamps() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("x.mcap");
-    raw_mcap(&p, &[ego_chan()], &ego_msgs(&[0, 50_000, 150_000, 100_000]), None);
+    raw_mcap(
+        &p,
+        &[ego_chan()],
+        &ego_msgs(&[0, 50_000, 150_000, 100_000]),
+        None,
+    );
     let (topic, index, message) = mcap_err(read_mcap_log(&p).unwrap_err(), &p);
     assert_eq!((topic.as_str(), index), ("/ego/pose", Some(3)));
     assert!(message.contains("not after"), "{message}");
@@ -139,7 +199,14 @@ fn out_of_order_and_duplicate_ego_timestamps() {
 fn bad_messages_name_their_index() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("x.mcap");
-    let chans = [ego_chan(), Chan { topic: "/objects", schema: "carp.TrackedObjects", encoding: "json" }];
+    let chans = [
+        ego_chan(),
+        Chan {
+            topic: "/objects",
+            schema: "carp.TrackedObjects",
+            encoding: "json",
+        },
+    ];
     let obj = |us: i64, class: &str| {
         format!(
             r#"{{"timestamp":{},"objects":[{{"id":"a","class":"{class}","x":0,"y":0,"yaw":0,"vx":0,"vy":0,"length":1,"width":1,"height":1}}]}}"#,
@@ -160,16 +227,31 @@ fn bad_messages_name_their_index() {
     raw_mcap(&p, &chans, &msgs, None);
     let (_, index, message) = mcap_err(read_mcap_log(&p).unwrap_err(), &p);
     assert_eq!(index, Some(0));
-    assert!(message.contains("class") && message.contains("truck"), "{message}");
+    assert!(
+        message.contains("class") && message.contains("truck"),
+        "{message}"
+    );
     // malformed JSON on the ego topic (missing `vx`)
     let mut msgs = ego_msgs(&[0]);
-    msgs.push((0, 1, format!(r#"{{"timestamp":{},"x":1,"y":2,"heading":0}}"#, stamp_json(T0 + 50_000))));
+    msgs.push((
+        0,
+        1,
+        format!(
+            r#"{{"timestamp":{},"x":1,"y":2,"heading":0}}"#,
+            stamp_json(T0 + 50_000)
+        ),
+    ));
     raw_mcap(&p, &[ego_chan()], &msgs, None);
     let (topic, index, message) = mcap_err(read_mcap_log(&p).unwrap_err(), &p);
     assert_eq!((topic.as_str(), index), ("/ego/pose", Some(1)));
     assert!(message.contains("vx"), "{message}");
     // bad hex token in the metadata record
-    raw_mcap(&p, &[ego_chan()], &ego_msgs(&[0]), Some(&[("log_token", "zz")]));
+    raw_mcap(
+        &p,
+        &[ego_chan()],
+        &ego_msgs(&[0]),
+        Some(&[("log_token", "zz")]),
+    );
     let e = read_mcap_log(&p).unwrap_err().to_string();
     assert!(e.contains("log_token"), "{e}");
 }
@@ -178,7 +260,11 @@ fn bad_messages_name_their_index() {
 fn pose_in_frame_without_extension_uses_quaternion_yaw() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("x.mcap");
-    let chans = [Chan { topic: "/ego/pose", schema: "foxglove.PoseInFrame", encoding: "json" }];
+    let chans = [Chan {
+        topic: "/ego/pose",
+        schema: "foxglove.PoseInFrame",
+        encoding: "json",
+    }];
     // yaw 0.5 rad: q = (0, 0, sin 0.25, cos 0.25)
     let (s, c) = (0.25f64.sin(), 0.25f64.cos());
     let m = format!(

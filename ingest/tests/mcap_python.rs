@@ -66,16 +66,27 @@ fn python_mcap_reads_every_message_of_an_export() {
     let plans: Vec<Vec<Pose2>> = (0..6)
         .map(|i| {
             (0..8)
-                .map(|k| Pose2 { x: 664_700.0 + k as f64, y: 3_999_400.0, heading: 0.1 * i as f64 })
+                .map(|k| Pose2 {
+                    x: 664_700.0 + k as f64,
+                    y: 3_999_400.0,
+                    heading: 0.1 * i as f64,
+                })
                 .collect()
         })
         .collect();
     w.write_trajectory_topic("/plan", &stamps, &plans).unwrap();
-    w.write_trajectory_topic("/ground_truth", &stamps[..2], &plans[..2]).unwrap();
-    let metrics: BTreeMap<String, f64> =
-        [("progress".to_string(), 0.75), ("collision".to_string(), 0.0)].into();
+    w.write_trajectory_topic("/ground_truth", &stamps[..2], &plans[..2])
+        .unwrap();
+    let metrics: BTreeMap<String, f64> = [
+        ("progress".to_string(), 0.75),
+        ("collision".to_string(), 0.0),
+    ]
+    .into();
     w.write_metrics(stamps[5], "scenario-x", &metrics).unwrap();
-    assert!(w.write_trajectory_topic("/routes", &stamps, &plans[..1]).is_err());
+    assert!(
+        w.write_trajectory_topic("/routes", &stamps, &plans[..1])
+            .is_err()
+    );
     let stats = w.finish().unwrap();
     let (ok, stdout, stderr) = run_check(&p);
     assert!(ok, "check_mcap.py failed:\n{stderr}\n{stdout}");
@@ -83,18 +94,23 @@ fn python_mcap_reads_every_message_of_an_export() {
     assert_eq!(v["messages"], stats.messages);
     let per: BTreeMap<String, u64> = serde_json::from_value(v["per_topic"].clone()).unwrap();
     assert_eq!(per, stats.per_topic);
-    // hand-counted: 6 frames × (tf, ego, agents, objects, lights, light markers), map once,
-    // 2 scenes, 2 tag frames, 6 + 2 trajectories, 1 metrics record
-    assert_eq!(stats.messages, 6 * 6 + 1 + 2 + 2 + 8 + 1);
+    // hand-counted: 6 frames × (tf, ego, agents, objects, lights), light markers on the 4
+    // changes of the light set (frames 0, 1, 4, 5), map once, 2 scenes, 2 tag frames,
+    // 6 + 2 trajectories, 1 metrics record
+    assert_eq!(stats.messages, 6 * 5 + 4 + 1 + 2 + 2 + 8 + 1);
     assert_eq!(per["/plan"], 6);
-    assert_eq!(per["/traffic_lights/markers"], 6);
+    assert_eq!(per["/traffic_lights/markers"], 4);
 }
 
 #[test]
 fn python_check_rejects_a_message_without_required_fields() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("bad.mcap");
-    let chans = [Chan { topic: "/ego/pose", schema: "foxglove.PoseInFrame", encoding: "json" }];
+    let chans = [Chan {
+        topic: "/ego/pose",
+        schema: "foxglove.PoseInFrame",
+        encoding: "json",
+    }];
     // no `pose` field
     let m = format!(r#"{{"timestamp":{},"frame_id":"map"}}"#, stamp_json(T0));
     raw_mcap(&p, &chans, &[(0, (T0 * 1000) as u64, m)], None);
@@ -102,7 +118,11 @@ fn python_check_rejects_a_message_without_required_fields() {
     assert!(!ok);
     assert!(stderr.contains("missing required ['pose']"), "{stderr}");
     // wrong schema name on a well-known topic
-    let chans = [Chan { topic: "/tf", schema: "foxglove.PoseInFrame", encoding: "json" }];
+    let chans = [Chan {
+        topic: "/tf",
+        schema: "foxglove.PoseInFrame",
+        encoding: "json",
+    }];
     let m = format!(
         r#"{{"timestamp":{},"frame_id":"map","pose":{{}}}}"#,
         stamp_json(T0)
@@ -110,5 +130,8 @@ fn python_check_rejects_a_message_without_required_fields() {
     raw_mcap(&p, &chans, &[(0, (T0 * 1000) as u64, m)], None);
     let (ok, _, stderr) = run_check(&p);
     assert!(!ok);
-    assert!(stderr.contains("expected ('foxglove.FrameTransform',)"), "{stderr}");
+    assert!(
+        stderr.contains("expected ('foxglove.FrameTransform',)"),
+        "{stderr}"
+    );
 }

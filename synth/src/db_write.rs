@@ -13,7 +13,7 @@ use crate::pickle::{pickle_floats, pickle_matrix};
 use crate::rng::TokenMint;
 use crate::sim::SimLog;
 use crate::truth::LogTruth;
-use crate::world::{Light, World};
+use crate::world::Light;
 
 /// The DDL of the 12 tables, in the column order of the format notes.
 pub const SCHEMA: &str = "
@@ -62,7 +62,6 @@ fn light_text(l: Light) -> &'static str {
 /// Writes the log DB of `log` at `path` and returns its truth.
 pub fn write_log_db(
     path: &Path,
-    _w: &World,
     loc: &Location,
     origin: P,
     log: &SimLog,

@@ -125,9 +125,9 @@ pub fn synth(opts: &SynthOptions) -> Result<SynthReport, SynthError> {
     let results: Vec<Result<(PathBuf, LogTruth), SynthError>> = (0..opts.logs)
         .into_par_iter()
         .map(|k| {
-            let log = sim::simulate(&world, &loc, origin, opts, k);
+            let log = sim::simulate(&world, &loc, opts, k);
             let path = data.join(format!("{}.db", log.name));
-            let truth = db_write::write_log_db(&path, &world, &loc, origin, &log)?;
+            let truth = db_write::write_log_db(&path, &loc, origin, &log)?;
             Ok((path, truth))
         })
         .collect();

@@ -122,7 +122,8 @@ fn raw_scan(dbs: &[PathBuf]) -> Result<(u64, u64)> {
     let mut boxes = 0u64;
     for db in dbs {
         let conn = carp_ingest::log::open_log_db(db)?;
-        let mut st = conn.prepare("SELECT token, timestamp, ego_pose_token, scene_token FROM lidar_pc")?;
+        let mut st =
+            conn.prepare("SELECT token, timestamp, ego_pose_token, scene_token FROM lidar_pc")?;
         let mut rows = st.query([])?;
         while let Some(r) = rows.next()? {
             let _: i64 = r.get(1)?;
@@ -169,7 +170,10 @@ fn bench_ingest(data: &Path, cache: &Path, cfg: &FeatureConfig, json: bool) -> R
         cfg.raster_cell_m,
         blake3::hash(&bytes).to_hex().to_string(),
     );
-    write_pack(&pack, &cache.join("maps").join(format!("{}.arrow", src.location)))?;
+    write_pack(
+        &pack,
+        &cache.join("maps").join(format!("{}.arrow", src.location)),
+    )?;
     let map_s = t3.elapsed().as_secs_f64();
     let peak = peak_rss_bytes();
 

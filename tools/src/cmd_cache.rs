@@ -2,8 +2,8 @@
 
 use anyhow::{Context, Result, bail};
 use carp_cache::{
-    BuildOptions, Dims, Loader, LoaderOptions, Partition, VerifyOptions, build_cache, inspect as
-    inspect_cache, merge_caches, verify as verify_cache,
+    BuildOptions, Dims, Loader, LoaderOptions, Partition, VerifyOptions, build_cache,
+    inspect as inspect_cache, merge_caches, verify as verify_cache,
 };
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
@@ -74,8 +74,14 @@ fn parse_partition(s: &str) -> std::result::Result<Partition, String> {
     let (i, n) = s
         .split_once('/')
         .ok_or_else(|| format!("partition `{s}`: expected i/N, e.g. 0/4"))?;
-    let index: usize = i.trim().parse().map_err(|_| format!("partition `{s}`: bad index"))?;
-    let count: usize = n.trim().parse().map_err(|_| format!("partition `{s}`: bad count"))?;
+    let index: usize = i
+        .trim()
+        .parse()
+        .map_err(|_| format!("partition `{s}`: bad index"))?;
+    let count: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("partition `{s}`: bad count"))?;
     if count == 0 || index >= count {
         return Err(format!("partition `{s}`: need 0 <= i < N"));
     }
@@ -191,7 +197,11 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
         }
     }
     if !r.ok() {
-        bail!("{} problem(s) found in {}", r.problems.len(), a.cache.display());
+        bail!(
+            "{} problem(s) found in {}",
+            r.problems.len(),
+            a.cache.display()
+        );
     }
     Ok(())
 }

@@ -8,7 +8,9 @@ use carp_ingest::map::{MapModel, read_map, resolve_map};
 use carp_train::eval::map_query::MapQuery;
 use carp_train::eval::planners::{IdmConfig, constant_velocity, idm, log_replay};
 use carp_train::eval::report::{summary, write_csv};
-use carp_train::eval::{PlannerRate, ScenarioResult, ScenarioSpec, SimConfig, SimJob, simulate_many};
+use carp_train::eval::{
+    PlannerRate, ScenarioResult, ScenarioSpec, SimConfig, SimJob, simulate_many,
+};
 use clap::{Args, Subcommand};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -157,14 +159,19 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
     let mut table = String::from(
         "| planner | scenarios | CLS-NR | S-CR | S-Area | S-PR | S-Dir | EP | TTC | Speed | S-Comfort |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    for name in a.planners.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+    for name in a
+        .planners
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+    {
         let results = match name {
             "expert" => simulate_many(&jobs, &cfg, || log_replay),
             "cv" => simulate_many(&jobs, &cfg, || constant_velocity),
             "idm" => {
                 let idm_cfg = IdmConfig::default();
                 simulate_many(&jobs, &cfg, move || {
-                    let c = idm_cfg.clone();
+                    let c = idm_cfg;
                     move |i: &carp_train::eval::PlannerInput<'_>| idm(i, &c)
                 })
             }
@@ -182,7 +189,8 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
             }
         }
         let csv = a.out.join(format!("{name}.csv"));
-        let f = std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?;
+        let f =
+            std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?;
         write_csv(&ok, std::io::BufWriter::new(f))?;
         let s = summary(&ok);
         let mean = |f: &dyn Fn(&ScenarioResult) -> f64| -> f64 {

@@ -112,10 +112,20 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {
-        println!("open-loop on {} validation samples ({}):", r.samples, ckpt.display());
+        println!(
+            "open-loop on {} validation samples ({}):",
+            r.samples,
+            ckpt.display()
+        );
         println!("  selected      ADE {:.3} m  FDE {:.3} m", r.ade, r.fde);
-        println!("  best of modes ADE {:.3} m  FDE {:.3} m", r.min_ade, r.min_fde);
-        println!("  const. vel.   ADE {:.3} m  FDE {:.3} m", r.cv_ade, r.cv_fde);
+        println!(
+            "  best of modes ADE {:.3} m  FDE {:.3} m",
+            r.min_ade, r.min_fde
+        );
+        println!(
+            "  const. vel.   ADE {:.3} m  FDE {:.3} m",
+            r.cv_ade, r.cv_fde
+        );
         println!("  validation loss {:.4}", r.val_loss);
         println!(
             "  candidates colliding  mean {:.3} min {:.3} max {:.3}",
@@ -188,7 +198,8 @@ impl Acc {
             self.n += 1;
             self.ade += ade;
             self.fde += fde;
-            let cand = |m: usize| &out.candidates[(b * k + m) * steps * 3..(b * k + m + 1) * steps * 3];
+            let cand =
+                |m: usize| &out.candidates[(b * k + m) * steps * 3..(b * k + m + 1) * steps * 3];
             let (mut best_a, mut best_f) = (f64::MAX, f64::MAX);
             for m in 0..k {
                 if let Some((a, f)) = errors(cand(m), batch, b, d, steps) {
@@ -247,7 +258,8 @@ impl Acc {
                             let interval = ((progress / cfg.features.lon_max_distance_m)
                                 * d.lon as f64)
                                 .floor()
-                                .clamp(0.0, d.lon as f64 - 1.0) as usize;
+                                .clamp(0.0, d.lon as f64 - 1.0)
+                                as usize;
                             self.lon_ok += (interval == lon) as usize;
                         }
                     }

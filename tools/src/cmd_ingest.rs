@@ -64,7 +64,10 @@ pub fn load_feature_config(path: Option<&Path>) -> Result<FeatureConfig> {
         }
     };
     if let Err(e) = cfg.validate() {
-        bail!("{}: {e}", path.map(|p| p.display().to_string()).unwrap_or_default());
+        bail!(
+            "{}: {e}",
+            path.map(|p| p.display().to_string()).unwrap_or_default()
+        );
     }
     Ok(cfg)
 }

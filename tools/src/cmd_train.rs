@@ -137,7 +137,15 @@ pub fn run(a: TrainArgs) -> Result<()> {
             s1.training.max_steps = a.transition_steps;
         }
         let dir = a.out.join("transition");
-        let r = train_stage(&s1, &dir, &device, &train_loader, &val_loader, &rasters, !a.no_resume)?;
+        let r = train_stage(
+            &s1,
+            &dir,
+            &device,
+            &train_loader,
+            &val_loader,
+            &rasters,
+            !a.no_resume,
+        )?;
         let ckpt = r
             .checkpoint
             .context("stage 1 wrote no checkpoint")?
@@ -145,7 +153,15 @@ pub fn run(a: TrainArgs) -> Result<()> {
             .to_string();
         stage2.training.init_from = Some(ckpt);
     }
-    let r = train_stage(&stage2, &a.out, &device, &train_loader, &val_loader, &rasters, !a.no_resume)?;
+    let r = train_stage(
+        &stage2,
+        &a.out,
+        &device,
+        &train_loader,
+        &val_loader,
+        &rasters,
+        !a.no_resume,
+    )?;
     if let Some(c) = &r.checkpoint {
         println!("  checkpoint: {}", c.display());
     }
@@ -216,7 +232,10 @@ fn train_stage(
         } else {
             let n = report.rewards.len().min(10);
             let head: f32 = report.rewards[..n].iter().sum::<f32>() / n as f32;
-            let tail: f32 = report.rewards[report.rewards.len() - n..].iter().sum::<f32>() / n as f32;
+            let tail: f32 = report.rewards[report.rewards.len() - n..]
+                .iter()
+                .sum::<f32>()
+                / n as f32;
             format!(", mean reward first {n} steps {head:.3} -> last {n} {tail:.3}")
         }
     );
@@ -239,9 +258,15 @@ pub fn bench_train(json: bool) -> Result<()> {
         &device,
         &carp_train::testkit::drivable,
     )?;
-    for (name, v) in [("train IL (samples/s, D=256, batch 64, flex)", il), ("train RL (samples/s, D=256, batch 64, flex)", rl)] {
+    for (name, v) in [
+        ("train IL (samples/s, D=256, batch 64, flex)", il),
+        ("train RL (samples/s, D=256, batch 64, flex)", rl),
+    ] {
         if json {
-            println!("{}", serde_json::json!({"metric": name, "value": v, "unit": "samples/s"}));
+            println!(
+                "{}",
+                serde_json::json!({"metric": name, "value": v, "unit": "samples/s"})
+            );
         } else {
             println!("{name:<46} {v:>10.1} samples/s   target (GPU) >= 1632 RL");
         }

@@ -93,8 +93,13 @@ impl Canvas {
             let mut paint = Paint::default();
             paint.set_color_rgba8(rgb.0, rgb.1, rgb.2, alpha);
             paint.anti_alias = true;
-            self.pix
-                .fill_path(&path, &paint, FillRule::EvenOdd, Transform::identity(), None);
+            self.pix.fill_path(
+                &path,
+                &paint,
+                FillRule::EvenOdd,
+                Transform::identity(),
+                None,
+            );
         }
     }
 

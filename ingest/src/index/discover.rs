@@ -47,7 +47,11 @@ fn walk(dir: &Path, depth_left: u32, exts: &[&str], out: &mut Vec<PathBuf>) -> R
             if depth_left > 0 && !name.starts_with('.') && !SKIP_DIRS.contains(&name.as_ref()) {
                 walk(&path, depth_left - 1, exts, out)?;
             }
-        } else if path.extension().is_some_and(|e| exts.iter().any(|x| e == *x)) && path.is_file() {
+        } else if path
+            .extension()
+            .is_some_and(|e| exts.iter().any(|x| e == *x))
+            && path.is_file()
+        {
             out.push(path);
         }
     }

@@ -259,7 +259,12 @@ pub struct MapModel {
 impl MapModel {
     /// Rebuilds the fid lookup tables after the vectors were filled or sorted.
     pub fn rebuild_lookups(&mut self) {
-        self.lane_by_fid = self.lanes.iter().enumerate().map(|(i, l)| (l.fid, i)).collect();
+        self.lane_by_fid = self
+            .lanes
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (l.fid, i))
+            .collect();
         self.connector_by_fid = self
             .connectors
             .iter()
@@ -287,6 +292,8 @@ impl MapModel {
 
     /// The lane connector with this fid.
     pub fn connector(&self, fid: i64) -> Option<&LaneConnector> {
-        self.connector_by_fid.get(&fid).map(|&i| &self.connectors[i])
+        self.connector_by_fid
+            .get(&fid)
+            .map(|&i| &self.connectors[i])
     }
 }

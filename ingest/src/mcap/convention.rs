@@ -308,8 +308,10 @@ pub fn derived_token(parts: &[&str]) -> crate::token::Token {
 /// length (ids exported from a DB are track tokens), else [`derived_token`] of `track:<id>`.
 pub fn track_token(id: &str) -> crate::token::Token {
     let is_hex = !id.is_empty()
-        && id.len() % 2 == 0
-        && id.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b));
+        && id.len().is_multiple_of(2)
+        && id
+            .bytes()
+            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b));
     match is_hex {
         true => crate::token::Token::from_hex(id).unwrap_or_default(),
         false => derived_token(&["track", id]),

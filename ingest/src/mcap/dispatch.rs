@@ -7,7 +7,10 @@ use crate::log::{LogData, LogSummary, read_log, read_log_summary};
 
 /// True for paths with an extension [`read_any`] understands.
 pub fn is_log_file(path: &Path) -> bool {
-    matches!(path.extension().and_then(|e| e.to_str()), Some("db" | "mcap"))
+    matches!(
+        path.extension().and_then(|e| e.to_str()),
+        Some("db" | "mcap")
+    )
 }
 
 fn unknown(path: &Path) -> IngestError {

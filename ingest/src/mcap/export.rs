@@ -123,7 +123,10 @@ impl McapLogWriter {
     ) -> Result<()> {
         let channel_id = self.channel(topic, schema, latched)?;
         let data = serde_json::to_vec(msg).map_err(|e| {
-            invalid(&self.path, format!("topic `{topic}`: cannot encode JSON: {e}"))
+            invalid(
+                &self.path,
+                format!("topic `{topic}`: cannot encode JSON: {e}"),
+            )
         })?;
         let seq = self.sequence.entry(channel_id).or_insert(0);
         let header = mcap::records::MessageHeader {
@@ -172,15 +175,25 @@ impl McapLogWriter {
         let scene_start = scene_first_frames(log, &frames);
         let mut tags_by_frame: BTreeMap<u32, Vec<String>> = BTreeMap::new();
         for t in &log.tags {
-            tags_by_frame.entry(t.frame).or_default().push(t.kind.clone());
+            tags_by_frame
+                .entry(t.frame)
+                .or_default()
+                .push(t.kind.clone());
         }
+        let mut last_lights = None;
         for fi in frames.clone() {
             let frame = &log.frames[fi];
             let stamp = self.stamp(TOPIC_EGO, frame.timestamp_us)?;
             if fi == frames.start
                 && let Some(map) = map
             {
-                self.write_json(TOPIC_MAP, schemas::SCENE_UPDATE, true, stamp, &map_scene(map, stamp))?;
+                self.write_json(
+                    TOPIC_MAP,
+                    schemas::SCENE_UPDATE,
+                    true,
+                    stamp,
+                    &map_scene(map, stamp),
+                )?;
             }
             for (si, _) in scene_start.iter().enumerate().filter(|(_, f)| **f == fi) {
                 let s = &log.scenes[si];
@@ -221,8 +234,20 @@ impl McapLogWriter {
             };
             self.write_json(TOPIC_EGO, schemas::POSE_IN_FRAME, false, stamp, &pose)?;
             let objects = objects_msg(log, fi, stamp);
-            self.write_json(TOPIC_AGENTS, schemas::SCENE_UPDATE, false, stamp, &agents_scene(&objects, stamp))?;
-            self.write_json(TOPIC_OBJECTS, schemas::CARP_TRACKED_OBJECTS, false, stamp, &objects)?;
+            self.write_json(
+                TOPIC_AGENTS,
+                schemas::SCENE_UPDATE,
+                false,
+                stamp,
+                &agents_scene(&objects, stamp),
+            )?;
+            self.write_json(
+                TOPIC_OBJECTS,
+                schemas::CARP_TRACKED_OBJECTS,
+                false,
+                stamp,
+                &objects,
+            )?;
             let lights = TrafficLightsMsg {
                 timestamp: stamp,
                 lights: log
@@ -234,10 +259,31 @@ impl McapLogWriter {
                     })
                     .collect(),
             };
-            self.write_json(TOPIC_TRAFFIC_LIGHTS, schemas::CARP_TRAFFIC_LIGHTS, false, stamp, &lights)?;
-            if let Some(map) = map {
+            self.write_json(
+                TOPIC_TRAFFIC_LIGHTS,
+                schemas::CARP_TRAFFIC_LIGHTS,
+                false,
+                stamp,
+                &lights,
+            )?;
+            // markers persist in Foxglove until deleted, so only changes are sent
+            let state: Vec<_> = log
+                .lights_of(fi)
+                .iter()
+                .map(|l| (l.connector_fid, l.status))
+                .collect();
+            if let Some(map) = map
+                && last_lights.as_ref() != Some(&state)
+            {
                 let markers = light_markers(map, log, fi, stamp);
-                self.write_json(TOPIC_LIGHT_MARKERS, schemas::SCENE_UPDATE, false, stamp, &markers)?;
+                self.write_json(
+                    TOPIC_LIGHT_MARKERS,
+                    schemas::SCENE_UPDATE,
+                    false,
+                    stamp,
+                    &markers,
+                )?;
+                last_lights = Some(state);
             }
             if let Some(tags) = tags_by_frame.get(&(fi as u32)) {
                 let msg = ScenarioTagsMsg {
@@ -429,20 +475,40 @@ fn light_color(s: TrafficLightStatus) -> Value {
 
 const ZERO_DURATION: Stamp = Stamp { sec: 0, nsec: 0 };
 
-fn entity(stamp: Stamp, id: String, cubes: Vec<Value>, lines: Vec<Value>, meta: Vec<Value>) -> Value {
-    json!({
+/// A `SceneEntity` in the map frame that lives until replaced or deleted; empty primitive
+/// arrays are left out (Foxglove treats absent arrays as empty) to keep per-frame topics small.
+fn entity(
+    stamp: Stamp,
+    id: String,
+    cubes: Vec<Value>,
+    lines: Vec<Value>,
+    meta: Vec<Value>,
+) -> Value {
+    let mut e = json!({
         "timestamp": stamp, "frame_id": FRAME_MAP, "id": id, "lifetime": ZERO_DURATION,
-        "frame_locked": false, "metadata": meta, "arrows": [], "cubes": cubes, "spheres": [],
-        "cylinders": [], "lines": lines, "triangles": [], "texts": [], "models": []
-    })
+        "frame_locked": false,
+    });
+    for (k, v) in [("metadata", meta), ("cubes", cubes), ("lines", lines)] {
+        if !v.is_empty() {
+            e[k] = Value::Array(v);
+        }
+    }
+    e
 }
 
 /// A `LinePrimitive` (type 0 = LINE_STRIP, 1 = LINE_LOOP) through 2-D points at z = 0.
 fn line(kind: u8, pts: &[Point2], thickness: f64, color: Value) -> Value {
-    let points: Vec<Vec3> = pts.iter().map(|p| Vec3 { x: p[0], y: p[1], z: 0.0 }).collect();
+    let points: Vec<Vec3> = pts
+        .iter()
+        .map(|p| Vec3 {
+            x: p[0],
+            y: p[1],
+            z: 0.0,
+        })
+        .collect();
     json!({
         "type": kind, "pose": Pose3::planar(0.0, 0.0, 0.0), "thickness": thickness,
-        "scale_invariant": false, "points": points, "color": color, "colors": [], "indices": []
+        "scale_invariant": false, "points": points, "color": color
     })
 }
 
@@ -481,11 +547,23 @@ fn map_scene(map: &MapModel, stamp: Stamp) -> Value {
             line(0, &l.left_boundary, 0.15, edge_color.clone()),
             line(0, &l.right_boundary, 0.15, edge_color.clone()),
         ];
-        entities.push(entity(stamp, format!("lane/{}", l.fid), vec![], lines, vec![]));
+        entities.push(entity(
+            stamp,
+            format!("lane/{}", l.fid),
+            vec![],
+            lines,
+            vec![],
+        ));
     }
     for c in &map.connectors {
         let lines = vec![line(0, &c.centerline, 0.1, conn_color.clone())];
-        entities.push(entity(stamp, format!("connector/{}", c.fid), vec![], lines, vec![]));
+        entities.push(entity(
+            stamp,
+            format!("connector/{}", c.fid),
+            vec![],
+            lines,
+            vec![],
+        ));
     }
     for p in map.polygons.iter().filter(|p| p.kind.is_feature_element()) {
         let lines = vec![line(1, &p.polygon.exterior, 0.1, poly_color.clone())];
@@ -503,7 +581,13 @@ fn light_markers(map: &MapModel, log: &LogData, fi: usize, stamp: Stamp) -> Valu
             let c = map.connector(l.connector_fid)?;
             let lines = vec![line(0, &c.centerline, 0.4, light_color(l.status))];
             let meta = vec![json!({"key": "status", "value": l.status.as_text()})];
-            Some(entity(stamp, format!("light/{}", l.connector_fid), vec![], lines, meta))
+            Some(entity(
+                stamp,
+                format!("light/{}", l.connector_fid),
+                vec![],
+                lines,
+                meta,
+            ))
         })
         .collect();
     json!({"deletions": delete_all(stamp), "entities": entities})

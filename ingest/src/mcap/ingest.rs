@@ -21,8 +21,8 @@ use super::convention::*;
 use super::schemas;
 use crate::error::{IngestError, Result};
 use crate::log::{
-    Category, EgoState, Frame, FrameStamp, LogData, LogMeta, LogSummary, Pose2, ScenarioTag,
-    Scene, Track, TrackedBox, TrafficLight, log_name_of, yaw_from_quaternion,
+    Category, EgoState, Frame, FrameStamp, LogData, LogMeta, LogSummary, Pose2, ScenarioTag, Scene,
+    Track, TrackedBox, TrafficLight, log_name_of, yaw_from_quaternion,
 };
 use crate::map::TrafficLightStatus;
 use crate::token::Token;
@@ -149,12 +149,23 @@ fn stamp_us(path: &Path, topic: &str, i: u64, s: Stamp) -> Result<i64> {
     })
 }
 
-fn hex_token(path: &Path, topic: &str, i: u64, field: &str, s: &Option<String>) -> Result<Option<Token>> {
+fn hex_token(
+    path: &Path,
+    topic: &str,
+    i: u64,
+    field: &str,
+    s: &Option<String>,
+) -> Result<Option<Token>> {
     match s {
         None => Ok(None),
-        Some(h) => Token::from_hex(h)
-            .map(Some)
-            .ok_or_else(|| err(path, topic, Some(i), format!("field `{field}`: `{h}` is not hex"))),
+        Some(h) => Token::from_hex(h).map(Some).ok_or_else(|| {
+            err(
+                path,
+                topic,
+                Some(i),
+                format!("field `{field}`: `{h}` is not hex"),
+            )
+        }),
     }
 }
 
@@ -169,15 +180,21 @@ fn scan(path: &Path, full: bool) -> Result<(Raw, McapReadStats)> {
     let mut schema_names: BTreeMap<u16, String> = BTreeMap::new();
     let mut channels: BTreeMap<u16, ChannelInfo> = BTreeMap::new();
     let mut per_topic: BTreeMap<u16, u64> = BTreeMap::new();
-    let reader = mcap::read::ChunkFlattener::new_with_options(&buf, mcap::read::Options::ValidateChunkCrcs.into())
-        .map_err(|e| err(path, "", None, format!("not an MCAP file: {e}")))?;
+    let reader = mcap::read::ChunkFlattener::new_with_options(
+        &buf,
+        mcap::read::Options::ValidateChunkCrcs.into(),
+    )
+    .map_err(|e| err(path, "", None, format!("not an MCAP file: {e}")))?;
     for rec in reader {
         let rec = rec.map_err(|e| {
             err(
                 path,
                 "",
                 Some(stats.messages),
-                format!("corrupt or truncated MCAP after {} messages: {e}", stats.messages),
+                format!(
+                    "corrupt or truncated MCAP after {} messages: {e}",
+                    stats.messages
+                ),
             )
         })?;
         match rec {
@@ -188,7 +205,12 @@ fn scan(path: &Path, full: bool) -> Result<(Raw, McapReadStats)> {
                 let schema = match c.schema_id {
                     0 => String::new(),
                     id => schema_names.get(&id).cloned().ok_or_else(|| {
-                        err(path, &c.topic, None, format!("channel refers to unknown schema id {id}"))
+                        err(
+                            path,
+                            &c.topic,
+                            None,
+                            format!("channel refers to unknown schema id {id}"),
+                        )
                     })?,
                 };
                 raw.ego_channel_seen |= c.topic == TOPIC_EGO;
@@ -235,7 +257,12 @@ fn on_message(
     let topic = ch.topic.as_str();
     match topic {
         TOPIC_EGO => {
-            expect_schema(path, ch, i, &[schemas::POSE_IN_FRAME, schemas::CARP_EGO_STATE])?;
+            expect_schema(
+                path,
+                ch,
+                i,
+                &[schemas::POSE_IN_FRAME, schemas::CARP_EGO_STATE],
+            )?;
             let rec = if ch.schema == schemas::POSE_IN_FRAME {
                 let m: PoseInFrameMsg = parse(path, ch, i, data)?;
                 let o = m.pose.orientation;
@@ -243,7 +270,12 @@ fn on_message(
                     token: None,
                     scene_token: None,
                     heading: yaw_from_quaternion(o.w, o.x, o.y, o.z).ok_or_else(|| {
-                        err(path, topic, Some(i), "field `pose.orientation`: zero quaternion")
+                        err(
+                            path,
+                            topic,
+                            Some(i),
+                            "field `pose.orientation`: zero quaternion",
+                        )
                     })?,
                     vx: 0.0,
                     vy: 0.0,
@@ -251,7 +283,15 @@ fn on_message(
                     ay: 0.0,
                     yaw_rate: 0.0,
                 });
-                ego_rec(path, topic, i, m.timestamp, m.pose.position.x, m.pose.position.y, ext)?
+                ego_rec(
+                    path,
+                    topic,
+                    i,
+                    m.timestamp,
+                    m.pose.position.x,
+                    m.pose.position.y,
+                    ext,
+                )?
             } else {
                 let m: EgoStateMsg = parse(path, ch, i, data)?;
                 ego_rec(path, topic, i, m.timestamp, m.x, m.y, m.state)?
@@ -296,7 +336,15 @@ fn on_message(
     Ok(())
 }
 
-fn ego_rec(path: &Path, topic: &str, i: u64, s: Stamp, x: f64, y: f64, e: EgoExt) -> Result<EgoRec> {
+fn ego_rec(
+    path: &Path,
+    topic: &str,
+    i: u64,
+    s: Stamp,
+    x: f64,
+    y: f64,
+    e: EgoExt,
+) -> Result<EgoRec> {
     Ok(EgoRec {
         ts: stamp_us(path, topic, i, s)?,
         token: hex_token(path, topic, i, "ego.token", &e.token)?,
@@ -317,16 +365,29 @@ fn ego_rec(path: &Path, topic: &str, i: u64, s: Stamp, x: f64, y: f64, e: EgoExt
 fn build_meta(path: &Path, m: Option<BTreeMap<String, String>>, first_ts: i64) -> Result<LogMeta> {
     let m = m.unwrap_or_default();
     let get = |k: &str| m.get(k).cloned().unwrap_or_default();
-    let log_name = m.get("log_name").cloned().unwrap_or_else(|| log_name_of(path));
+    let log_name = m
+        .get("log_name")
+        .cloned()
+        .unwrap_or_else(|| log_name_of(path));
     let token = match m.get("log_token") {
         Some(h) => Token::from_hex(h).ok_or_else(|| {
-            err(path, "", None, format!("metadata `{METADATA_LOG}` field `log_token`: `{h}` is not hex"))
+            err(
+                path,
+                "",
+                None,
+                format!("metadata `{METADATA_LOG}` field `log_token`: `{h}` is not hex"),
+            )
         })?,
         None => derived_token(&["log", &log_name]),
     };
     let timestamp_us = match m.get("timestamp_us") {
         Some(t) => t.parse().map_err(|_| {
-            err(path, "", None, format!("metadata `{METADATA_LOG}` field `timestamp_us`: `{t}` is not an integer"))
+            err(
+                path,
+                "",
+                None,
+                format!("metadata `{METADATA_LOG}` field `timestamp_us`: `{t}` is not an integer"),
+            )
         })?,
         None => first_ts,
     };
@@ -346,7 +407,11 @@ fn build_meta(path: &Path, m: Option<BTreeMap<String, String>>, first_ts: i64) -
 fn build_scenes(path: &Path, raw: &Raw, log_name: &str) -> Result<(Vec<(Scene, i64)>, bool)> {
     if raw.scenes.is_empty() {
         let t0 = raw.egos[0].ts;
-        let ks: BTreeSet<i64> = raw.egos.iter().map(|e| (e.ts - t0) / DERIVED_SCENE_US).collect();
+        let ks: BTreeSet<i64> = raw
+            .egos
+            .iter()
+            .map(|e| (e.ts - t0) / DERIVED_SCENE_US)
+            .collect();
         let scenes = ks
             .into_iter()
             .map(|k| {
@@ -365,7 +430,12 @@ fn build_scenes(path: &Path, raw: &Raw, log_name: &str) -> Result<(Vec<(Scene, i
     let mut seen = BTreeSet::new();
     for (i, s) in &raw.scenes {
         let token = Token::from_hex(&s.token).ok_or_else(|| {
-            err(path, TOPIC_SCENES, Some(*i), format!("field `token`: `{}` is not hex", s.token))
+            err(
+                path,
+                TOPIC_SCENES,
+                Some(*i),
+                format!("field `token`: `{}` is not hex", s.token),
+            )
         })?;
         if !seen.insert(token.clone()) {
             continue; // the same scene again (e.g. re-sent): first message wins
@@ -435,11 +505,21 @@ fn build(path: &Path, raw: Raw) -> Result<LogData> {
             .clone()
             .unwrap_or_else(|| derived_token(&[&meta.log_name, &e.ts.to_string()]));
         if !tokens.insert(token.clone()) {
-            return Err(err(path, TOPIC_EGO, Some(i), format!("duplicate frame token {token}")));
+            return Err(err(
+                path,
+                TOPIC_EGO,
+                Some(i),
+                format!("duplicate frame token {token}"),
+            ));
         }
         let scene = match (&e.scene_token, carried) {
             (Some(t), true) => *scene_idx.get(t).ok_or_else(|| {
-                err(path, TOPIC_EGO, Some(i), format!("field `ego.scene_token`: {t} matches no `{TOPIC_SCENES}` message"))
+                err(
+                    path,
+                    TOPIC_EGO,
+                    Some(i),
+                    format!("field `ego.scene_token`: {t} matches no `{TOPIC_SCENES}` message"),
+                )
             })?,
             _ => {
                 let n = by_start.partition_point(|(t, _)| *t <= e.ts);
@@ -500,7 +580,10 @@ fn build_boxes(path: &Path, raw: &Raw, frames: &[Frame]) -> Result<(Vec<Track>, 
                     path,
                     TOPIC_OBJECTS,
                     Some(*i),
-                    format!("object {j} (id `{}`): field `class`: unknown class `{}`", o.id, o.class),
+                    format!(
+                        "object {j} (id `{}`): field `class`: unknown class `{}`",
+                        o.id, o.class
+                    ),
                 )
             })?;
             let size = o.track_size.unwrap_or(TrackSize {

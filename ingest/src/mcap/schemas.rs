@@ -190,7 +190,13 @@ pub fn frame_transform() -> Value {
     object(
         FRAME_TRANSFORM,
         "A transform between two reference frames in 3D space",
-        &["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
+        &[
+            "timestamp",
+            "parent_frame_id",
+            "child_frame_id",
+            "translation",
+            "rotation",
+        ],
         json!({
             "timestamp": timestamp(),
             "parent_frame_id": string("Name of the parent frame"),
@@ -254,7 +260,17 @@ pub fn carp_ego_state() -> Value {
     object(
         CARP_EGO_STATE,
         "Ego state (rear axle) in the map frame",
-        &["timestamp", "x", "y", "heading", "vx", "vy", "ax", "ay", "yaw_rate"],
+        &[
+            "timestamp",
+            "x",
+            "y",
+            "heading",
+            "vx",
+            "vy",
+            "ax",
+            "ay",
+            "yaw_rate",
+        ],
         props,
     )
 }

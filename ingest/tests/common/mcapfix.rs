@@ -180,14 +180,21 @@ pub fn raw_mcap(
         } else {
             let text = carp_ingest::mcap::schemas::schema_text(c.schema)
                 .unwrap_or_else(|| "{}".to_string());
-            w.add_schema(c.schema, "jsonschema", text.as_bytes()).unwrap()
+            w.add_schema(c.schema, "jsonschema", text.as_bytes())
+                .unwrap()
         };
-        ids.push(w.add_channel(sid, c.topic, c.encoding, &BTreeMap::new()).unwrap());
+        ids.push(
+            w.add_channel(sid, c.topic, c.encoding, &BTreeMap::new())
+                .unwrap(),
+        );
     }
     if let Some(m) = meta {
         w.write_metadata(&mcap::records::Metadata {
             name: "carp.log".into(),
-            metadata: m.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+            metadata: m
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect(),
         })
         .unwrap();
     }
@@ -232,9 +239,30 @@ pub fn close(a: f64, b: f64, what: &str) {
 /// Field-by-field comparison of two logs (tokens, indices and texts exact; floats via `close`).
 pub fn assert_same_log(a: &LogData, b: &LogData) {
     assert_eq!(a.meta, b.meta);
-    assert_eq!(a.scenes.len(), b.scenes.len());
-    for (x, y) in a.scenes.iter().zip(&b.scenes) {
-        assert_eq!((&x.token, &x.name, &x.roadblock_ids), (&y.token, &y.name, &y.roadblock_ids));
+    assert_same_scenes(&a.scenes, &b.scenes);
+    assert_same_frames(a, b);
+    assert_same_objects(a, b);
+    assert_eq!(a.traffic_lights, b.traffic_lights);
+    assert_eq!(a.frame_lights, b.frame_lights);
+    assert_eq!(a.tags, b.tags);
+}
+
+/// Summaries: meta, frame clock and tags exact, scenes via [`assert_same_scenes`].
+pub fn assert_same_summary(a: &LogSummary, b: &LogSummary) {
+    assert_eq!(a.meta, b.meta);
+    assert_same_scenes(&a.scenes, &b.scenes);
+    assert!(a.frames == b.frames, "frame stamps differ");
+    assert!(a.tags == b.tags, "tags differ");
+}
+
+/// Scenes: tokens, names, routes exact; goals via `close`.
+pub fn assert_same_scenes(a: &[Scene], b: &[Scene]) {
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(
+            (&x.token, &x.name, &x.roadblock_ids),
+            (&y.token, &y.name, &y.roadblock_ids)
+        );
         assert_eq!(x.goal.is_some(), y.goal.is_some());
         if let (Some(g), Some(h)) = (x.goal, y.goal) {
             close(g.x, h.x, "goal.x");
@@ -242,9 +270,15 @@ pub fn assert_same_log(a: &LogData, b: &LogData) {
             close(g.heading, h.heading, "goal.heading");
         }
     }
+}
+
+fn assert_same_frames(a: &LogData, b: &LogData) {
     assert_eq!(a.frames.len(), b.frames.len());
     for (x, y) in a.frames.iter().zip(&b.frames) {
-        assert_eq!((&x.token, x.timestamp_us, x.scene), (&y.token, y.timestamp_us, y.scene));
+        assert_eq!(
+            (&x.token, x.timestamp_us, x.scene),
+            (&y.token, y.timestamp_us, y.scene)
+        );
         let (e, f) = (x.ego, y.ego);
         for (p, q, n) in [
             (e.x, f.x, "x"),
@@ -259,6 +293,9 @@ pub fn assert_same_log(a: &LogData, b: &LogData) {
             close(p, q, n);
         }
     }
+}
+
+fn assert_same_objects(a: &LogData, b: &LogData) {
     assert_eq!(a.tracks.len(), b.tracks.len());
     for (x, y) in a.tracks.iter().zip(&b.tracks) {
         assert_eq!((&x.token, x.category), (&y.token, y.category));
@@ -283,7 +320,4 @@ pub fn assert_same_log(a: &LogData, b: &LogData) {
         }
     }
     assert_eq!(a.frame_boxes, b.frame_boxes);
-    assert_eq!(a.traffic_lights, b.traffic_lights);
-    assert_eq!(a.frame_lights, b.frame_lights);
-    assert_eq!(a.tags, b.tags);
 }

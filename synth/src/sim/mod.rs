@@ -193,7 +193,7 @@ fn make_clock(rng: &mut Rng, minutes: f64, k: usize) -> LogClock {
 }
 
 /// Simulates log `k` of `opts`.
-pub fn simulate(w: &World, loc: &Location, _origin: P, opts: &SynthOptions, k: usize) -> SimLog {
+pub fn simulate(w: &World, loc: &Location, opts: &SynthOptions, k: usize) -> SimLog {
     let mut rng = Rng::new(opts.seed, 1_000 + k as u64);
     let clock = make_clock(&mut rng, opts.minutes_per_log, k);
     let name = clock.log_name();
