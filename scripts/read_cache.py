@@ -175,6 +175,10 @@ class MapPack:
             "height": height,
             "bits_len": n_bytes,
             "drivable_cells": sum(bin(b).count("1") for b in bits),
+            # Position-sensitive check: sum of the row-major indices of the drivable cells.
+            "drivable_index_sum": sum(
+                8 * i + j for i, b in enumerate(bits) if b for j in range(8) if b >> j & 1
+            ),
         }
 
     def summary(self):

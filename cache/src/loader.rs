@@ -485,6 +485,30 @@ fn assemble_batch(
     Ok(b)
 }
 
+/// Expands freshly computed samples into a [`Batch`] exactly as if they had been stored and
+/// loaded: each sample is quantised with the cache's encoding first, then expanded against the
+/// map packs. This is the online path of closed-loop planning (features of the simulated state).
+pub fn batch_from_samples(
+    samples: &[Sample],
+    cfg: &carp_features::FeatureConfig,
+    packs: &BTreeMap<String, Arc<PackGeometry>>,
+) -> Result<Batch> {
+    let layout = Layout::new(cfg);
+    let origin = Arc::new(PathBuf::from("<online>"));
+    let items = samples
+        .iter()
+        .enumerate()
+        .map(|(row, s)| {
+            Ok(Located {
+                sample: crate::encode::quantize_sample(s, &layout)?,
+                path: Arc::clone(&origin),
+                row,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    assemble_batch(&items, &Dims::from_config(cfg), cfg.history_step_s, packs)
+}
+
 /// Fisher–Yates permutation of 0..n from a seed.
 pub fn permutation(n: usize, seed: u64) -> Vec<usize> {
     let mut v: Vec<usize> = (0..n).collect();

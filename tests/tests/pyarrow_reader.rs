@@ -31,7 +31,7 @@ fn build_real_cache(root: &Path, cfg: &FeatureConfig) -> PathBuf {
     let syn = root.join("synth");
     synth(&SynthOptions {
         out: syn.clone(),
-        seed: 11,
+        seed: 5,
         logs: 1,
         minutes_per_log: 2.0,
         location: LOCATION.into(),
@@ -59,7 +59,11 @@ fn build_real_cache(root: &Path, cfg: &FeatureConfig) -> PathBuf {
     opts.shard_size = 64;
     let built = build_cache(&opts).expect("build cache");
     assert!(built.samples > 0, "no samples built");
-    assert!(built.shards >= 2, "want several shards, got {}", built.shards);
+    assert!(
+        built.shards >= 2,
+        "want several shards, got {}",
+        built.shards
+    );
     cache
 }
 
@@ -232,7 +236,9 @@ fn compare_pack(py: &Value, pack: &MapPack) {
     assert_eq!(py["origin"][0].as_f64(), Some(pack.origin[0]));
     assert_eq!(py["origin"][1].as_f64(), Some(pack.origin[1]));
     let col = |name: &str| -> &Vec<Value> {
-        let a = py[name].as_array().unwrap_or_else(|| panic!("pack `{name}`"));
+        let a = py[name]
+            .as_array()
+            .unwrap_or_else(|| panic!("pack `{name}`"));
         assert_eq!(a.len(), n, "pack `{name}` length");
         a
     };
@@ -256,12 +262,25 @@ fn compare_pack(py: &Value, pack: &MapPack) {
         assert_eq!(ids(&col("successors")[i]), e.successors, "successors {i}");
         assert_eq!(ids(&col("predecessors")[i]), e.predecessors, "pred {i}");
         assert_eq!(opt(&col("left_neighbor")[i]), e.left_neighbor, "left {i}");
-        assert_eq!(opt(&col("right_neighbor")[i]), e.right_neighbor, "right {i}");
+        assert_eq!(
+            opt(&col("right_neighbor")[i]),
+            e.right_neighbor,
+            "right {i}"
+        );
     }
     let r = &py["raster"];
     let cells: u64 = pack.raster.bits.iter().map(|b| b.count_ones() as u64).sum();
     assert!(cells > 0, "carp's raster is empty");
     assert_eq!(r["drivable_cells"].as_u64(), Some(cells), "drivable cells");
+    let index_sum: u64 = (0..pack.raster.bits.len() * 8)
+        .filter(|&i| pack.raster.bits[i / 8] >> (i % 8) & 1 == 1)
+        .map(|i| i as u64)
+        .sum();
+    assert_eq!(
+        r["drivable_index_sum"].as_u64(),
+        Some(index_sum),
+        "cell positions"
+    );
     assert_eq!(r["width"].as_u64(), Some(pack.raster.width as u64));
     assert_eq!(r["height"].as_u64(), Some(pack.raster.height as u64));
     assert_eq!(r["bits_len"].as_u64(), Some(pack.raster.bits.len() as u64));
@@ -289,9 +308,15 @@ fn python_reader_rebuilds_loader_tensors() {
     let batches: Vec<Batch> = loader.iter().map(|b| b.expect("batch")).collect();
     let mut rows: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     let mut best: [(usize, String); 4] = Default::default();
+    // The anchor heading farthest from the x axis, so the anchor-frame rotation is exercised.
+    let mut turned = (0.0f64, String::new());
     for (bi, batch) in batches.iter().enumerate() {
         for b in 0..batch.size {
             let tok = batch.tokens[b].clone();
+            let sin = batch.anchor[b * 3 + 2].sin().abs();
+            if sin > turned.0 {
+                turned = (sin, tok.clone());
+            }
             for (k, c) in coverage(batch, b, &d).into_iter().enumerate() {
                 if c > best[k].0 {
                     best[k] = (c, tok.clone());
@@ -304,18 +329,20 @@ fn python_reader_rebuilds_loader_tensors() {
         best.iter().all(|(c, _)| *c > 0),
         "no sample has agents, lanes, polygons and routes: {best:?}"
     );
-    // The first and last samples plus the richest one per tensor family.
+    assert!(
+        turned.0 > 0.3,
+        "every anchor heading is near 0 or pi: the rotation is untested (try another synth seed)"
+    );
+    // The first and last samples, the most turned one and the richest one per tensor family.
     let mut tokens: Vec<String> = vec![batches[0].tokens[0].clone()];
     let last = batches.last().unwrap();
     tokens.push(last.tokens[last.size - 1].clone());
-    for (_, t) in &best {
+    for t in best.iter().map(|b| &b.1).chain([&turned.1]) {
         if !tokens.contains(t) {
             tokens.push(t.clone());
         }
     }
 
-    for t in &tokens { let (bi,b)=rows[t]; eprintln!("ANCHOR {t} {:?}", &batches[bi].anchor[b*3..b*3+3]); }
-    let all: Vec<f64> = batches.iter().flat_map(|x| x.anchor.chunks(3).map(|a| a[2])).collect(); eprintln!("HEADINGS {:?}", all);
     let py = run_reader(&cache, &tokens);
     let samples = py["samples"].as_array().expect("samples");
     assert_eq!(samples.len(), tokens.len());
@@ -337,7 +364,11 @@ fn python_reader_rebuilds_loader_tensors() {
         + 3
         + 2 * d.t * (d.ka + d.km)
         + 3;
-    assert_eq!(compared, per_sample * tokens.len(), "every element compared");
+    assert_eq!(
+        compared,
+        per_sample * tokens.len(),
+        "every element compared"
+    );
 
     let pack = read_pack(&cache.join("maps").join(format!("{LOCATION}.arrow"))).unwrap();
     compare_pack(&py["map_packs"][LOCATION], &pack);

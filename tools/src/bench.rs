@@ -53,8 +53,9 @@ fn print_line(l: &Line, json: bool) {
             .baseline
             .map(|(b, what)| format!("  ratio {:.2} vs {what} ({b:.1})", l.value / b))
             .unwrap_or_default();
+        let prec = if l.unit == "s" { 3 } else { 1 };
         println!(
-            "{:<38} {:>12.1} {:<12} target {:<16}{base}",
+            "{:<38} {:>12.prec$} {:<12} target {:<16}{base}",
             l.name, l.value, l.unit, l.target
         );
     }

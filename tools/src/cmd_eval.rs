@@ -51,6 +51,24 @@ pub struct ClosedLoopArgs {
     /// Output folder: `<planner>.csv` per scenario and `summary.md`.
     #[arg(long)]
     pub out: PathBuf,
+    /// Also run a trained planner (`model`) from this `carp train` run folder.
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    /// Cache the run was trained on (its map packs feed the online features); default: the
+    /// folder of `--index`.
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+}
+
+impl ClosedLoopArgs {
+    fn cache_for(&self, _run: &Path) -> PathBuf {
+        self.cache.clone().unwrap_or_else(|| {
+            self.index
+                .parent()
+                .map(Path::to_path_buf)
+                .unwrap_or_else(|| PathBuf::from("."))
+        })
+    }
 }
 
 /// Runs `carp eval`.
@@ -97,87 +115,101 @@ pub fn pick_scenarios(rows: &[IndexRow], max: usize) -> Vec<IndexRow> {
     out
 }
 
-fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
-    let rows = read_index(&a.index)?;
-    let picked = pick_scenarios(&rows, a.max_scenarios);
-    if picked.is_empty() {
-        bail!("{}: the index has no scenarios", a.index.display());
-    }
-    // Logs and maps, each read once.
-    let mut logs: BTreeMap<String, LogData> = BTreeMap::new();
-    let mut maps: BTreeMap<String, MapModel> = BTreeMap::new();
-    for r in &picked {
-        if !logs.contains_key(&r.log_name) {
-            let log = carp_ingest::log::read_log(Path::new(&r.db_path))?;
-            logs.insert(r.log_name.clone(), log);
+/// Logs, maps and scenario specs of a closed-loop evaluation, each log and map read once.
+pub struct Scenarios {
+    logs: BTreeMap<String, LogData>,
+    maps: BTreeMap<String, MapModel>,
+    specs: Vec<(ScenarioSpec, String, String)>,
+}
+
+impl Scenarios {
+    /// Picks up to `max` scenarios from the index and reads their logs and maps.
+    pub fn load(index: &Path, maps_root: &Path, max: usize) -> Result<Self> {
+        let rows = read_index(index)?;
+        let picked = pick_scenarios(&rows, max);
+        if picked.is_empty() {
+            bail!("{}: the index has no scenarios", index.display());
         }
-        if !maps.contains_key(&r.location) {
-            let src = resolve_map(&a.maps, &r.location)?;
-            maps.insert(
-                r.location.clone(),
-                read_map(&src.gpkg, &src.location, &src.version)?,
-            );
+        let mut logs: BTreeMap<String, LogData> = BTreeMap::new();
+        let mut maps: BTreeMap<String, MapModel> = BTreeMap::new();
+        for r in &picked {
+            if !logs.contains_key(&r.log_name) {
+                let log = carp_ingest::log::read_any(Path::new(&r.db_path))?;
+                logs.insert(r.log_name.clone(), log);
+            }
+            if !maps.contains_key(&r.location) {
+                let src = resolve_map(maps_root, &r.location)?;
+                maps.insert(
+                    r.location.clone(),
+                    read_map(&src.gpkg, &src.location, &src.version)?,
+                );
+            }
         }
+        let specs = picked
+            .iter()
+            .filter_map(|r| {
+                let log = &logs[&r.log_name];
+                let frame = log.frames.iter().position(|f| f.token.hex() == r.token)?;
+                Some((
+                    ScenarioSpec {
+                        token: r.token.clone(),
+                        scenario_type: r.scenario_type.clone(),
+                        frame,
+                    },
+                    r.log_name.clone(),
+                    r.location.clone(),
+                ))
+            })
+            .collect();
+        Ok(Self { logs, maps, specs })
     }
-    let queries: BTreeMap<&str, MapQuery> = maps
-        .iter()
-        .map(|(k, m)| (k.as_str(), MapQuery::new(m)))
-        .collect();
-    let specs: Vec<(ScenarioSpec, &str, &str)> = picked
-        .iter()
-        .filter_map(|r| {
-            let log = &logs[&r.log_name];
-            let frame = log.frames.iter().position(|f| f.token.hex() == r.token)?;
-            Some((
-                ScenarioSpec {
-                    token: r.token.clone(),
-                    scenario_type: r.scenario_type.clone(),
-                    frame,
-                },
-                r.log_name.as_str(),
-                r.location.as_str(),
-            ))
-        })
-        .collect();
-    let jobs: Vec<SimJob> = specs
-        .iter()
-        .map(|(s, log, loc)| SimJob {
-            log: &logs[*log],
-            map: &queries[*loc],
-            spec: s,
-        })
-        .collect();
-    let cfg = SimConfig {
-        rate: if a.one_hz {
-            PlannerRate::OneHz
-        } else {
-            PlannerRate::TenHz
-        },
-        ..SimConfig::default()
-    };
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let mut table = String::from(
-        "| planner | scenarios | CLS-NR | S-CR | S-Area | S-PR | S-Dir | EP | TTC | Speed | S-Comfort |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
-    );
-    for name in a
-        .planners
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-    {
+
+    /// Simulates every scenario with planner `name` (expert, cv, idm, or model with `model`).
+    /// Returns the results in scenario order and the number of scenarios that failed.
+    pub fn simulate(
+        &self,
+        name: &str,
+        cfg: &SimConfig,
+        model: Option<&crate::model_planner::ModelContext>,
+    ) -> Result<(Vec<ScenarioResult>, usize)> {
+        let queries: BTreeMap<&str, MapQuery> = self
+            .maps
+            .iter()
+            .map(|(k, m)| (k.as_str(), MapQuery::new(m)))
+            .collect();
+        let jobs: Vec<SimJob> = self
+            .specs
+            .iter()
+            .map(|(s, log, loc)| SimJob {
+                log: &self.logs[log],
+                map: &queries[loc.as_str()],
+                spec: s,
+            })
+            .collect();
         let results = match name {
-            "expert" => simulate_many(&jobs, &cfg, || log_replay),
-            "cv" => simulate_many(&jobs, &cfg, || constant_velocity),
+            "expert" => simulate_many(&jobs, cfg, || log_replay),
+            "cv" => simulate_many(&jobs, cfg, || constant_velocity),
             "idm" => {
                 let idm_cfg = IdmConfig::default();
-                simulate_many(&jobs, &cfg, move || {
+                simulate_many(&jobs, cfg, move || {
                     let c = idm_cfg;
                     move |i: &carp_train::eval::PlannerInput<'_>| idm(i, &c)
                 })
             }
-            other => bail!("unknown planner `{other}` (expected expert, cv, idm)"),
+            "model" => {
+                let ctx = model.context("planner `model` needs a trained run (--run)")?;
+                jobs.iter()
+                    .map(|j| {
+                        let mut p = |i: &carp_train::eval::PlannerInput<'_>| {
+                            crate::model_planner::plan_query(ctx, i)
+                        };
+                        carp_train::eval::simulate(j.log, j.map, j.spec, &mut p, cfg)
+                    })
+                    .collect()
+            }
+            other => bail!("unknown planner `{other}` (expected expert, cv, idm, model)"),
         };
-        let mut ok: Vec<ScenarioResult> = vec![];
+        let mut ok = vec![];
         let mut failed = 0;
         for r in results {
             match r {
@@ -188,26 +220,75 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
                 }
             }
         }
+        Ok((ok, failed))
+    }
+}
+
+/// Mean of each paper column over scenario results: (CLS-NR, S-CR, S-Area, S-PR, S-Comfort).
+pub fn columns(ok: &[ScenarioResult]) -> (f64, f64, f64, f64, f64) {
+    let mean = |f: &dyn Fn(&ScenarioResult) -> f64| -> f64 {
+        ok.iter().map(f).sum::<f64>() / ok.len().max(1) as f64
+    };
+    (
+        summary(ok).final_score,
+        mean(&|r| r.report.scores.no_ego_at_fault_collisions),
+        mean(&|r| r.report.scores.drivable_area_compliance),
+        mean(&|r| r.report.scores.ego_is_making_progress),
+        mean(&|r| r.report.scores.ego_is_comfortable),
+    )
+}
+
+fn sim_config(one_hz: bool) -> SimConfig {
+    SimConfig {
+        rate: if one_hz {
+            PlannerRate::OneHz
+        } else {
+            PlannerRate::TenHz
+        },
+        ..SimConfig::default()
+    }
+}
+
+fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
+    let sc = Scenarios::load(&a.index, &a.maps, a.max_scenarios)?;
+    let cfg = sim_config(a.one_hz);
+    let model = match &a.run {
+        Some(run) => Some(crate::model_planner::ModelContext::load(
+            run,
+            &a.cache_for(run),
+        )?),
+        None => None,
+    };
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut table = String::from(
+        "| planner | scenarios | CLS-NR | S-CR | S-Area | S-PR | S-Dir | EP | TTC | Speed | S-Comfort |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut names: Vec<&str> = a
+        .planners
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .collect();
+    if model.is_some() && !names.contains(&"model") {
+        names.push("model");
+    }
+    for name in names {
+        let (ok, failed) = sc.simulate(name, &cfg, model.as_ref())?;
         let csv = a.out.join(format!("{name}.csv"));
         let f =
             std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?;
         write_csv(&ok, std::io::BufWriter::new(f))?;
-        let s = summary(&ok);
         let mean = |f: &dyn Fn(&ScenarioResult) -> f64| -> f64 {
             ok.iter().map(f).sum::<f64>() / ok.len().max(1) as f64
         };
+        let (cls, cr, area, pr, comfort) = columns(&ok);
         table.push_str(&format!(
-            "| {name} | {} | {:.4} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+            "| {name} | {} | {cls:.4} | {cr:.3} | {area:.3} | {pr:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {comfort:.3} |\n",
             ok.len(),
-            s.final_score,
-            mean(&|r| r.report.scores.no_ego_at_fault_collisions),
-            mean(&|r| r.report.scores.drivable_area_compliance),
-            mean(&|r| r.report.scores.ego_is_making_progress),
             mean(&|r| r.report.scores.driving_direction_compliance),
             mean(&|r| r.report.scores.ego_progress_along_expert_route),
             mean(&|r| r.report.scores.time_to_collision_within_bound),
             mean(&|r| r.report.scores.speed_limit_compliance),
-            mean(&|r| r.report.scores.ego_is_comfortable),
         ));
         if failed > 0 {
             eprintln!("  {name}: {failed} scenario(s) skipped");
@@ -217,4 +298,68 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
     print!("{table}");
     println!("  per-scenario CSV and summary.md in {}", a.out.display());
     Ok(())
+}
+
+/// Evaluates a trained run: validation selector/generator losses and open-loop ADE on the cache,
+/// closed-loop CLS-NR of the model planner on the index's scenarios.
+pub fn evaluate_run(run: &Path, cache: &Path, o: &EvalOptions) -> Result<VariantMetrics> {
+    let ctx = crate::model_planner::ModelContext::load(run, cache)?;
+    let ol = crate::cmd_eval_open::losses(&ctx, cache, o.val_every, o.max_batches)?;
+    let sc = Scenarios::load(&o.index, &o.maps, o.max_scenarios)?;
+    let (ok, _) = sc.simulate("model", &sim_config(o.one_hz), Some(&ctx))?;
+    let (cls_nr, s_cr, s_area, s_pr, s_comfort) = columns(&ok);
+    Ok(VariantMetrics {
+        cls_nr,
+        s_cr,
+        s_area,
+        s_pr,
+        s_comfort,
+        selector_loss: ol.selector_loss,
+        generator_loss: ol.generator_loss,
+        ade: ol.ade,
+        scenarios: ok.len(),
+        samples: ol.samples,
+    })
+}
+
+/// Metrics of one trained run, the columns of the paper's ablation tables.
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+pub struct VariantMetrics {
+    /// Closed-loop score (non-reactive) of the trained planner.
+    pub cls_nr: f64,
+    /// Mean no-at-fault-collision score.
+    pub s_cr: f64,
+    /// Mean drivable-area compliance.
+    pub s_area: f64,
+    /// Mean making-progress score.
+    pub s_pr: f64,
+    /// Mean comfort score.
+    pub s_comfort: f64,
+    /// Validation selector loss (cross-entropy + side task).
+    pub selector_loss: f64,
+    /// Validation generator loss (L1 of the mode-conditioned rollout to the expert).
+    pub generator_loss: f64,
+    /// Open-loop ADE of the selected trajectory, m.
+    pub ade: f64,
+    /// Closed-loop scenarios simulated.
+    pub scenarios: usize,
+    /// Validation samples evaluated open loop.
+    pub samples: usize,
+}
+
+/// What [`evaluate_run`] evaluates.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// Scenario index (for the closed-loop scenarios).
+    pub index: PathBuf,
+    /// Maps root with the GeoPackages.
+    pub maps: PathBuf,
+    /// Closed-loop scenarios at most.
+    pub max_scenarios: usize,
+    /// Open-loop validation batches at most.
+    pub max_batches: usize,
+    /// Validation split (every n-th log).
+    pub val_every: usize,
+    /// Query the planner at 1 Hz in closed loop.
+    pub one_hz: bool,
 }

@@ -322,3 +322,68 @@ fn nearest_route(batch: &Batch, b: usize, d: &Dims, p: (f32, f32)) -> Option<(us
     }
     best.map(|(_, l, a)| (l, a))
 }
+
+/// Validation losses and ADE of a run (the sweep's open-loop columns).
+pub struct OpenLosses {
+    /// Mean selector loss (cross-entropy + side task) over validation batches.
+    pub selector_loss: f64,
+    /// Mean IL generator loss (L1 of the positive-mode rollout to the expert).
+    pub generator_loss: f64,
+    /// ADE of the selected trajectory.
+    pub ade: f64,
+    /// Samples evaluated.
+    pub samples: usize,
+}
+
+/// Computes [`OpenLosses`] on the validation split of `cache`.
+pub fn losses(
+    ctx: &crate::model_planner::ModelContext,
+    cache: &std::path::Path,
+    val_every: usize,
+    max_batches: usize,
+) -> Result<OpenLosses> {
+    use burn::module::Module;
+    use carp_train::il::{DropoutDraw, frozen_predictions, il_generator_loss, selector_loss};
+    use carp_train::tensors::{BatchTensors, scalar};
+    let loader = split_loader(
+        cache,
+        LoaderOptions {
+            batch_size: 32,
+            shuffle: false,
+            ..LoaderOptions::default()
+        },
+        val_every,
+        true,
+    )?;
+    let d = loader.dims();
+    let raster = Rasters::load(cache, &loader)?;
+    let drivable = |b: &Batch, i: usize, x: f32, y: f32| raster.drivable(b, i, x, y);
+    let planner = ctx.planner.valid();
+    let (mut sel, mut generator, mut n_batches) = (0.0, 0.0, 0usize);
+    let mut acc = Acc::default();
+    let mut rng = carp_train::rng::Rng::new(0);
+    for (k, batch) in loader.iter().enumerate() {
+        if k >= max_batches {
+            break;
+        }
+        let batch = batch?;
+        let bt = BatchTensors::from_batch(&batch, &d, &ctx.device)?;
+        let drop = DropoutDraw::draw(&ctx.cfg, batch.size, d.l, &mut rng, false);
+        sel += scalar(selector_loss(&planner, &bt, &ctx.cfg, &drop).0) as f64;
+        let (pred, _) = frozen_predictions(&planner, &bt, &ctx.device);
+        generator += scalar(il_generator_loss(&planner, &bt, &pred, &ctx.cfg, &drop).0) as f64;
+        n_batches += 1;
+        let out = plan(&planner, &batch, &ctx.cfg, &ctx.device, &drivable)?;
+        acc.add(&batch, &d, &ctx.cfg, &out, &raster);
+    }
+    if n_batches == 0 {
+        bail!("{}: no validation samples", cache.display());
+    }
+    let r = acc.report();
+    Ok(OpenLosses {
+        selector_loss: sel / n_batches as f64,
+        generator_loss: generator / n_batches as f64,
+        ade: r.ade,
+        samples: r.samples,
+    })
+}

@@ -96,7 +96,51 @@ pub fn split_loader(
 /// Runs `carp train`.
 pub fn run(a: TrainArgs) -> Result<()> {
     let cfg = TrainConfig::from_file(&a.config)?;
-    let choice: DeviceChoice = a
+    let opts = RunOptions {
+        device: a.device.clone(),
+        val_every: a.val_every,
+        transition_steps: a.transition_steps,
+        resume: !a.no_resume,
+    };
+    train_run(&cfg, &a.cache, &a.out, &opts)?;
+    println!("  metrics: {}", a.out.join("metrics.jsonl").display());
+    Ok(())
+}
+
+/// How [`train_run`] runs (the `carp train` flags).
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// cpu, wgpu or auto.
+    pub device: String,
+    /// Every n-th log is validation.
+    pub val_every: usize,
+    /// Stage-1 steps (0 = the config's max_steps).
+    pub transition_steps: u64,
+    /// Resume from the latest checkpoint.
+    pub resume: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            device: "cpu".into(),
+            val_every: 4,
+            transition_steps: 0,
+            resume: true,
+        }
+    }
+}
+
+/// Algorithm 1 on a cache: stage 1 (transition model, into `out/transition`) unless the config
+/// is itself a transition run or names `init_from`, then the config's stage into `out`.
+/// Returns the stage-2 report.
+pub fn train_run(
+    cfg: &TrainConfig,
+    cache: &Path,
+    out: &Path,
+    o: &RunOptions,
+) -> Result<TrainReport> {
+    let choice: DeviceChoice = o
         .device
         .parse()
         .map_err(|e| anyhow::anyhow!("--device: {e}"))?;
@@ -109,19 +153,18 @@ pub fn run(a: TrainArgs) -> Result<()> {
         drop_last: false,
         epoch: 0,
     };
-    let train_loader = split_loader(&a.cache, lopts(cfg.training.seed, true), a.val_every, false)?;
-    let val_loader = split_loader(&a.cache, lopts(0, false), a.val_every, true)?;
+    let train_loader = split_loader(cache, lopts(cfg.training.seed, true), o.val_every, false)?;
+    let val_loader = split_loader(cache, lopts(0, false), o.val_every, true)?;
     let cached = &train_loader.manifest().identity.feature_config;
     let diffs = config_differences(&cfg.features, cached);
     if !diffs.is_empty() {
         bail!(
-            "{}: the cache at {} was built with another feature config: {}",
-            a.config.display(),
-            a.cache.display(),
+            "the cache at {} was built with another feature config than the training config's `features`: {}",
+            cache.display(),
             diffs.join("; ")
         );
     }
-    let rasters = Arc::new(Rasters::load(&a.cache, &train_loader)?);
+    let rasters = Arc::new(Rasters::load(cache, &train_loader)?);
     println!(
         "train: {} training / {} validation samples, device {:?}",
         train_loader.len(),
@@ -133,10 +176,10 @@ pub fn run(a: TrainArgs) -> Result<()> {
     if cfg.training.stage != Stage::Transition && cfg.training.init_from.is_none() {
         let mut s1 = cfg.clone();
         s1.training.stage = Stage::Transition;
-        if a.transition_steps > 0 {
-            s1.training.max_steps = a.transition_steps;
+        if o.transition_steps > 0 {
+            s1.training.max_steps = o.transition_steps;
         }
-        let dir = a.out.join("transition");
+        let dir = out.join("transition");
         let r = train_stage(
             &s1,
             &dir,
@@ -144,7 +187,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
             &train_loader,
             &val_loader,
             &rasters,
-            !a.no_resume,
+            o.resume,
         )?;
         let ckpt = r
             .checkpoint
@@ -155,18 +198,17 @@ pub fn run(a: TrainArgs) -> Result<()> {
     }
     let r = train_stage(
         &stage2,
-        &a.out,
+        out,
         &device,
         &train_loader,
         &val_loader,
         &rasters,
-        !a.no_resume,
+        o.resume,
     )?;
     if let Some(c) = &r.checkpoint {
         println!("  checkpoint: {}", c.display());
     }
-    println!("  metrics: {}", a.out.join("metrics.jsonl").display());
-    Ok(())
+    Ok(r)
 }
 
 fn stage_label(s: Stage) -> &'static str {

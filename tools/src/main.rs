@@ -7,6 +7,7 @@ mod cmd_eval_open;
 mod cmd_ingest;
 mod cmd_synth;
 mod cmd_train;
+mod model_planner;
 mod progress;
 mod render;
 
