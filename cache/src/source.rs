@@ -95,7 +95,7 @@ impl SampleSource for UpstreamSource {
             return Ok(Vec::new());
         };
         let pack = self.pack(&maps_dir.join(format!("{}.arrow", first.location)))?;
-        let log = carp_ingest::log::read_log(db).map_err(|e| SourceFailure {
+        let log = carp_ingest::log::read_any(db).map_err(|e| SourceFailure {
             reason: e.reason_code().to_string(),
             message: e.to_string(),
         })?;

@@ -51,6 +51,9 @@ pub struct ClosedLoopArgs {
     /// Output folder: `<planner>.csv` per scenario and `summary.md`.
     #[arg(long)]
     pub out: PathBuf,
+    /// Write every rollout as an MCAP file (`<planner>-<token>.mcap`) into this folder.
+    #[arg(long)]
+    pub mcap_dir: Option<PathBuf>,
     /// Also run a trained planner (`model`) from this `carp train` run folder.
     #[arg(long)]
     pub run: Option<PathBuf>,
@@ -224,6 +227,31 @@ impl Scenarios {
     }
 }
 
+impl Scenarios {
+    /// Writes each result of planner `name` as an MCAP rollout into `dir`.
+    pub fn export_rollouts(
+        &self,
+        dir: &Path,
+        name: &str,
+        results: &[ScenarioResult],
+        cfg: &SimConfig,
+    ) -> Result<()> {
+        for r in results {
+            let Some((spec, log_name, loc)) = self
+                .specs
+                .iter()
+                .find(|(s, l, _)| s.token == r.token && *l == r.log_name)
+            else {
+                continue;
+            };
+            let log = &self.logs[log_name];
+            let frames = carp_train::eval::sim::window_frames(log, spec.frame, cfg)?;
+            crate::cmd_export::write_rollout(dir, name, r, log, self.maps.get(loc), &frames)?;
+        }
+        Ok(())
+    }
+}
+
 /// Mean of each paper column over scenario results: (CLS-NR, S-CR, S-Area, S-PR, S-Comfort).
 pub fn columns(ok: &[ScenarioResult]) -> (f64, f64, f64, f64, f64) {
     let mean = |f: &dyn Fn(&ScenarioResult) -> f64| -> f64 {
@@ -274,6 +302,9 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
     }
     for name in names {
         let (ok, failed) = sc.simulate(name, &cfg, model.as_ref())?;
+        if let Some(dir) = &a.mcap_dir {
+            sc.export_rollouts(dir, name, &ok, &cfg)?;
+        }
         let csv = a.out.join(format!("{name}.csv"));
         let f =
             std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?;

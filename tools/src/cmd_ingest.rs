@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use carp_features::FeatureConfig;
-use carp_ingest::index::{ScenarioFilter, build_index, find_log_dbs, write_index};
+use carp_ingest::index::{ScenarioFilter, build_index, find_log_files, write_index};
 use carp_ingest::map::{read_map, resolve_map};
 use carp_ingest::mappack::{MapPack, write_pack};
 use clap::Args;
@@ -82,9 +82,9 @@ pub fn run(a: IngestArgs) -> Result<()> {
         None => ScenarioFilter::default(),
     };
     let t0 = Instant::now();
-    let dbs = find_log_dbs(&a.data)?;
+    let dbs = find_log_files(&a.data)?;
     if dbs.is_empty() {
-        bail!("{}: no log databases (*.db) found", a.data.display());
+        bail!("{}: no logs (*.db or *.mcap) found", a.data.display());
     }
     let report = build_index(&dbs, &filter, spacing);
     let index_secs = t0.elapsed().as_secs_f64();

@@ -4,12 +4,14 @@ mod bench;
 mod cmd_cache;
 mod cmd_eval;
 mod cmd_eval_open;
+mod cmd_export;
 mod cmd_ingest;
 mod cmd_synth;
 mod cmd_train;
 mod model_planner;
 mod progress;
 mod render;
+mod sweep;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -40,8 +42,12 @@ enum Command {
     Train(cmd_train::TrainArgs),
     /// Evaluate planners open-loop on a cache or closed-loop on logs.
     Eval(cmd_eval::EvalArgs),
+    /// Export a log scenario or a cache sample as MCAP for Foxglove.
+    Export(cmd_export::ExportArgs),
     /// Measure throughput and memory of the stages against their SPEC targets.
     Bench(cmd_cache::BenchArgs),
+    /// Train and evaluate every variant of a sweep file; write results.md/.csv/.png.
+    Sweep(sweep::SweepArgs),
 }
 
 fn main() {
@@ -68,6 +74,8 @@ fn run(cli: Cli) -> Result<()> {
         Command::Render(a) => cmd_cache::render(a),
         Command::Train(a) => cmd_train::run(a),
         Command::Eval(a) => cmd_eval::run(a),
+        Command::Export(a) => cmd_export::run(a),
         Command::Bench(a) => cmd_cache::bench(a),
+        Command::Sweep(a) => sweep::run(a),
     }
 }
