@@ -48,7 +48,7 @@ pub struct ClosedLoopArgs {
     /// Query the planner at 1 Hz instead of 10 Hz.
     #[arg(long)]
     pub one_hz: bool,
-    /// Output folder: `<planner>.csv` per scenario and `summary.md`.
+    /// Output folder: `<planner>.csv` and `<planner>.arrow` (one row per scenario) and `summary.md`.
     #[arg(long)]
     pub out: PathBuf,
     /// Write every rollout as an MCAP file (`<planner>-<token>.mcap`) into this folder.
@@ -309,6 +309,7 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
         let f =
             std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?;
         write_csv(&ok, std::io::BufWriter::new(f))?;
+        write_arrow(&ok, &a.out.join(format!("{name}.arrow")))?;
         let mean = |f: &dyn Fn(&ScenarioResult) -> f64| -> f64 {
             ok.iter().map(f).sum::<f64>() / ok.len().max(1) as f64
         };
@@ -393,4 +394,65 @@ pub struct EvalOptions {
     pub val_every: usize,
     /// Query the planner at 1 Hz in closed loop.
     pub one_hz: bool,
+}
+
+/// Writes per-scenario closed-loop results as an Arrow IPC file (one row per scenario: log,
+/// token, type, CLS-NR and the eight metric scores), atomically.
+pub fn write_arrow(results: &[ScenarioResult], path: &Path) -> Result<()> {
+    use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray};
+    use std::sync::Arc;
+    let s = |f: &dyn Fn(&ScenarioResult) -> String| -> ArrayRef {
+        Arc::new(StringArray::from(results.iter().map(f).collect::<Vec<_>>()))
+    };
+    let x = |f: &dyn Fn(&ScenarioResult) -> f64| -> ArrayRef {
+        Arc::new(Float64Array::from(
+            results.iter().map(f).collect::<Vec<_>>(),
+        ))
+    };
+    let batch = RecordBatch::try_from_iter([
+        ("log_name", s(&|r| r.log_name.clone())),
+        ("token", s(&|r| r.token.clone())),
+        ("scenario_type", s(&|r| r.scenario_type.clone())),
+        ("cls_nr", x(&|r| r.cls)),
+        (
+            "no_ego_at_fault_collisions",
+            x(&|r| r.report.scores.no_ego_at_fault_collisions),
+        ),
+        (
+            "drivable_area_compliance",
+            x(&|r| r.report.scores.drivable_area_compliance),
+        ),
+        (
+            "ego_is_making_progress",
+            x(&|r| r.report.scores.ego_is_making_progress),
+        ),
+        (
+            "driving_direction_compliance",
+            x(&|r| r.report.scores.driving_direction_compliance),
+        ),
+        (
+            "ego_progress_along_expert_route",
+            x(&|r| r.report.scores.ego_progress_along_expert_route),
+        ),
+        (
+            "time_to_collision_within_bound",
+            x(&|r| r.report.scores.time_to_collision_within_bound),
+        ),
+        (
+            "speed_limit_compliance",
+            x(&|r| r.report.scores.speed_limit_compliance),
+        ),
+        (
+            "ego_is_comfortable",
+            x(&|r| r.report.scores.ego_is_comfortable),
+        ),
+    ])?;
+    let mut buf = Vec::new();
+    {
+        let mut w = arrow_ipc::writer::FileWriter::try_new(&mut buf, &batch.schema())?;
+        w.write(&batch)?;
+        w.finish()?;
+    }
+    carp_cache::shard::write_atomic(path, &buf)?;
+    Ok(())
 }
