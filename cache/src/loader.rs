@@ -1,6 +1,9 @@
 //! The streaming loader: opens a cache from its manifest, memory-maps shards, shuffles shard
 //! order and rows within a shard from (seed, epoch), and prefetches SPEC §4 [`Batch`]es on a
-//! background thread through a bounded channel (memory ≈ prefetch × batch + one shard).
+//! background thread through a bounded channel (memory ≈ prefetch × batch + the open shards).
+//! Shards are read (decompressed) one ahead on a reader thread; the batcher only draws rows,
+//! then decodes and expands each batch's rows in parallel (rayon) straight into the batch's
+//! preallocated buffers, so the output does not depend on the thread count.
 //!
 //! When shuffling, consecutive samples are drawn (seeded) from a window of
 //! [`SHUFFLE_WINDOW`] open shards, so one batch mixes several logs.
@@ -178,40 +181,152 @@ impl Frame {
     }
 }
 
-/// The expanded tensors of one sample (one slice of each [`Batch`] field).
-#[derive(Debug, Default)]
-struct Expanded {
-    ego_history: Vec<f32>,
-    agents: Vec<f32>,
-    static_objects: Vec<f32>,
-    map_lanes: Vec<f32>,
-    map_lanes_mask: Vec<bool>,
-    map_polygons: Vec<f32>,
-    map_polygons_mask: Vec<bool>,
-    routes: Vec<f32>,
-    knn_agents: Vec<i64>,
-    knn_agents_mask: Vec<bool>,
-    knn_map: Vec<i64>,
-    knn_map_mask: Vec<bool>,
+/// One sample's slices of every per-sample [`Batch`] field, written in place by [`expand`].
+struct SampleOut<'a> {
+    anchor: &'a mut [f64],
+    ego_history: &'a mut [f32],
+    ego_history_mask: &'a mut [bool],
+    ego_future: &'a mut [f32],
+    ego_future_mask: &'a mut [bool],
+    ego_future_eval: &'a mut [f32],
+    ego_future_eval_mask: &'a mut [bool],
+    agents: &'a mut [f32],
+    agents_mask: &'a mut [bool],
+    agents_future: &'a mut [f32],
+    agents_future_mask: &'a mut [bool],
+    static_objects: &'a mut [f32],
+    static_mask: &'a mut [bool],
+    map_lanes: &'a mut [f32],
+    map_lanes_mask: &'a mut [bool],
+    map_polygons: &'a mut [f32],
+    map_polygons_mask: &'a mut [bool],
+    routes: &'a mut [f32],
+    routes_point_mask: &'a mut [bool],
+    routes_mask: &'a mut [bool],
+    mode_lat: &'a mut [i64],
+    mode_lon: &'a mut [i64],
+    mode: &'a mut [i64],
+    knn_agents: &'a mut [i64],
+    knn_agents_mask: &'a mut [bool],
+    knn_map: &'a mut [i64],
+    knn_map_mask: &'a mut [bool],
 }
 
-/// Agent channels of a stored pose (x, y, h, vx, vy).
+/// Splits the first `n` values off `rest` (the next sample's slice of a batch buffer).
+fn take<'a, T>(rest: &mut &'a mut [T], n: usize) -> &'a mut [T] {
+    let (head, tail) = std::mem::take(rest).split_at_mut(n);
+    *rest = tail;
+    head
+}
+
+/// Allocates every per-sample field of a batch of `size` samples (zero-filled, so invalid
+/// slots need no writes) and cuts it into one [`SampleOut`] per sample.
+fn alloc_batch(size: usize, d: &Dims) -> Batch {
+    Batch {
+        size,
+        tokens: Vec::with_capacity(size),
+        locations: Vec::with_capacity(size),
+        anchor: vec![0.0; size * 3],
+        ego_history: vec![0.0; size * d.h1 * D_A],
+        ego_history_mask: vec![false; size * d.h1],
+        ego_future: vec![0.0; size * d.t * 3],
+        ego_future_mask: vec![false; size * d.t],
+        ego_future_eval: vec![0.0; size * d.t10 * 3],
+        ego_future_eval_mask: vec![false; size * d.t10],
+        agents: vec![0.0; size * d.n * d.h1 * D_A],
+        agents_mask: vec![false; size * d.n * d.h1],
+        agents_future: vec![0.0; size * d.n * d.t * 3],
+        agents_future_mask: vec![false; size * d.n * d.t],
+        static_objects: vec![0.0; size * d.s * D_A],
+        static_mask: vec![false; size * d.s],
+        map_lanes: vec![0.0; size * d.m * 3 * d.np * D_M],
+        map_lanes_mask: vec![false; size * d.m],
+        map_polygons: vec![0.0; size * d.p * d.np * D_M],
+        map_polygons_mask: vec![false; size * d.p],
+        routes: vec![0.0; size * d.l * d.r * D_M],
+        routes_point_mask: vec![false; size * d.l * d.r],
+        routes_mask: vec![false; size * d.l],
+        mode_lat: vec![0; size],
+        mode_lon: vec![0; size],
+        mode: vec![0; size],
+        knn_agents: vec![0; size * d.t * d.ka],
+        knn_agents_mask: vec![false; size * d.t * d.ka],
+        knn_map: vec![0; size * d.t * d.km],
+        knn_map_mask: vec![false; size * d.t * d.km],
+    }
+}
+
+/// Cuts a batch allocated by [`alloc_batch`] into one [`SampleOut`] per sample.
+fn split_batch<'a>(b: &'a mut Batch, d: &Dims) -> Vec<SampleOut<'a>> {
+    let mut anchor = b.anchor.as_mut_slice();
+    let mut ego_history = b.ego_history.as_mut_slice();
+    let mut ego_history_mask = b.ego_history_mask.as_mut_slice();
+    let mut ego_future = b.ego_future.as_mut_slice();
+    let mut ego_future_mask = b.ego_future_mask.as_mut_slice();
+    let mut ego_future_eval = b.ego_future_eval.as_mut_slice();
+    let mut ego_future_eval_mask = b.ego_future_eval_mask.as_mut_slice();
+    let mut agents = b.agents.as_mut_slice();
+    let mut agents_mask = b.agents_mask.as_mut_slice();
+    let mut agents_future = b.agents_future.as_mut_slice();
+    let mut agents_future_mask = b.agents_future_mask.as_mut_slice();
+    let mut static_objects = b.static_objects.as_mut_slice();
+    let mut static_mask = b.static_mask.as_mut_slice();
+    let mut map_lanes = b.map_lanes.as_mut_slice();
+    let mut map_lanes_mask = b.map_lanes_mask.as_mut_slice();
+    let mut map_polygons = b.map_polygons.as_mut_slice();
+    let mut map_polygons_mask = b.map_polygons_mask.as_mut_slice();
+    let mut routes = b.routes.as_mut_slice();
+    let mut routes_point_mask = b.routes_point_mask.as_mut_slice();
+    let mut routes_mask = b.routes_mask.as_mut_slice();
+    let mut mode_lat = b.mode_lat.as_mut_slice();
+    let mut mode_lon = b.mode_lon.as_mut_slice();
+    let mut mode = b.mode.as_mut_slice();
+    let mut knn_agents = b.knn_agents.as_mut_slice();
+    let mut knn_agents_mask = b.knn_agents_mask.as_mut_slice();
+    let mut knn_map = b.knn_map.as_mut_slice();
+    let mut knn_map_mask = b.knn_map_mask.as_mut_slice();
+    (0..b.size)
+        .map(|_| SampleOut {
+            anchor: take(&mut anchor, 3),
+            ego_history: take(&mut ego_history, d.h1 * D_A),
+            ego_history_mask: take(&mut ego_history_mask, d.h1),
+            ego_future: take(&mut ego_future, d.t * 3),
+            ego_future_mask: take(&mut ego_future_mask, d.t),
+            ego_future_eval: take(&mut ego_future_eval, d.t10 * 3),
+            ego_future_eval_mask: take(&mut ego_future_eval_mask, d.t10),
+            agents: take(&mut agents, d.n * d.h1 * D_A),
+            agents_mask: take(&mut agents_mask, d.n * d.h1),
+            agents_future: take(&mut agents_future, d.n * d.t * 3),
+            agents_future_mask: take(&mut agents_future_mask, d.n * d.t),
+            static_objects: take(&mut static_objects, d.s * D_A),
+            static_mask: take(&mut static_mask, d.s),
+            map_lanes: take(&mut map_lanes, d.m * 3 * d.np * D_M),
+            map_lanes_mask: take(&mut map_lanes_mask, d.m),
+            map_polygons: take(&mut map_polygons, d.p * d.np * D_M),
+            map_polygons_mask: take(&mut map_polygons_mask, d.p),
+            routes: take(&mut routes, d.l * d.r * D_M),
+            routes_point_mask: take(&mut routes_point_mask, d.l * d.r),
+            routes_mask: take(&mut routes_mask, d.l),
+            mode_lat: take(&mut mode_lat, 1),
+            mode_lon: take(&mut mode_lon, 1),
+            mode: take(&mut mode, 1),
+            knn_agents: take(&mut knn_agents, d.t * d.ka),
+            knn_agents_mask: take(&mut knn_agents_mask, d.t * d.ka),
+            knn_map: take(&mut knn_map, d.t * d.km),
+            knn_map_mask: take(&mut knn_map_mask, d.t * d.km),
+        })
+        .collect()
+}
+
+/// Agent channels of a stored pose (x, y, h, vx, vy) into one zeroed `D_A` slot; an invalid
+/// slot stays all zero.
 #[allow(clippy::too_many_arguments)]
-fn agent_channels(
-    out: &mut Vec<f32>,
-    valid: bool,
-    p: &[f32],
-    len: f32,
-    wid: f32,
-    t: f32,
-    cat: f32,
-) {
+fn agent_channels(out: &mut [f32], valid: bool, p: &[f32], len: f32, wid: f32, t: f32, cat: f32) {
     if !valid {
-        out.extend([0.0; D_A]);
         return;
     }
     let h = p[2] as f64;
-    out.extend([
+    out.copy_from_slice(&[
         p[0],
         p[1],
         h.cos() as f32,
@@ -240,23 +355,78 @@ impl RowRef<'_> {
             message,
         }
     }
+
+    /// Copies a stored field into its batch slice (an error, not a panic, on a length
+    /// mismatch).
+    fn copy<T: Copy>(&self, out: &mut [T], v: &[T], column: &str) -> Result<()> {
+        if out.len() != v.len() {
+            return Err(self.err(
+                column,
+                format!("{} values, expected {}", v.len(), out.len()),
+            ));
+        }
+        out.copy_from_slice(v);
+        Ok(())
+    }
 }
 
-/// Expands one sample into SPEC §4 tensors (see the module doc for the rules).
+/// Expands one sample into its slices of SPEC §4 tensors (see the module doc for the rules);
+/// `out` must be zero-filled.
 fn expand(
     s: &Sample,
     d: &Dims,
     step_s: f64,
     pack: &PackGeometry,
     at: &RowRef<'_>,
-) -> Result<Expanded> {
-    let mut x = Expanded::default();
+    out: SampleOut<'_>,
+) -> Result<()> {
+    use crate::schema::col;
+    let x = out;
+    x.anchor.copy_from_slice(&s.id.anchor);
+    at.copy(
+        x.ego_history_mask,
+        &s.ego_history_valid,
+        col::EGO_HISTORY_VALID,
+    )?;
+    at.copy(x.ego_future, &s.ego_future, col::EGO_FUTURE)?;
+    at.copy(
+        x.ego_future_mask,
+        &s.ego_future_valid,
+        col::EGO_FUTURE_VALID,
+    )?;
+    at.copy(x.ego_future_eval, &s.ego_future_eval, col::EGO_FUTURE_EVAL)?;
+    at.copy(
+        x.ego_future_eval_mask,
+        &s.ego_future_eval_valid,
+        col::EGO_FUTURE_EVAL_VALID,
+    )?;
+    at.copy(
+        x.agents_mask,
+        &s.agents_history_valid,
+        col::AGENTS_HISTORY_VALID,
+    )?;
+    at.copy(x.agents_future, &s.agents_future, col::AGENTS_FUTURE)?;
+    at.copy(
+        x.agents_future_mask,
+        &s.agents_future_valid,
+        col::AGENTS_FUTURE_VALID,
+    )?;
+    at.copy(x.static_mask, &s.static_valid, col::STATIC_VALID)?;
+    at.copy(
+        x.routes_point_mask,
+        &s.routes_point_valid,
+        col::ROUTES_POINT_VALID,
+    )?;
+    at.copy(x.routes_mask, &s.routes_valid, col::ROUTES_VALID)?;
+    x.mode_lat[0] = s.mode_lat as i64;
+    x.mode_lon[0] = s.mode_lon as i64;
+    x.mode[0] = s.mode as i64;
     let h = d.h1 as f64 - 1.0;
     let t_of = |i: usize| ((i as f64 - h) * step_s) as f32;
-    for i in 0..d.h1 {
+    for (i, slot) in x.ego_history.chunks_exact_mut(D_A).enumerate() {
         let p = &s.ego_history[i * 5..i * 5 + 5];
         agent_channels(
-            &mut x.ego_history,
+            slot,
             s.ego_history_valid[i],
             p,
             EGO_LENGTH_M,
@@ -265,13 +435,14 @@ fn expand(
             EGO_CATEGORY,
         );
     }
+    let mut slots = x.agents.chunks_exact_mut(D_A);
     for a in 0..d.n {
         let (len, wid) = (s.agents_size[a * 2], s.agents_size[a * 2 + 1]);
         let cat = s.agents_category[a] as f32;
-        for i in 0..d.h1 {
+        for (i, slot) in (0..d.h1).zip(slots.by_ref()) {
             let k = a * d.h1 + i;
             agent_channels(
-                &mut x.agents,
+                slot,
                 s.agents_history_valid[k],
                 &s.agents_history[k * 5..k * 5 + 5],
                 len,
@@ -281,11 +452,11 @@ fn expand(
             );
         }
     }
-    for o in 0..d.s {
+    for (o, slot) in x.static_objects.chunks_exact_mut(D_A).enumerate() {
         let p = &s.static_objects[o * 5..o * 5 + 5];
         if s.static_valid[o] {
             let hh = p[2] as f64;
-            x.static_objects.extend([
+            slot.copy_from_slice(&[
                 p[0],
                 p[1],
                 hh.cos() as f32,
@@ -297,8 +468,6 @@ fn expand(
                 0.0,
                 s.static_category[o] as f32,
             ]);
-        } else {
-            x.static_objects.extend([0.0; D_A]);
         }
     }
     let frame = Frame::new(s.id.anchor);
@@ -320,29 +489,28 @@ fn expand(
         }
         Ok(e)
     };
-    let push_line =
-        |out: &mut Vec<f32>, line: &[[f32; 4]], tail: [f32; 5], column: &str| -> Result<()> {
+    let put_line =
+        |out: &mut [f32], line: &[[f32; 4]], tail: [f32; 5], column: &str| -> Result<()> {
             if line.len() != d.np {
                 return Err(at.err(
                     column,
                     format!("element has {} points, expected {}", line.len(), d.np),
                 ));
             }
-            for p in line {
+            for (p, o) in line.iter().zip(out.chunks_exact_mut(D_M)) {
                 let q = frame.point(p);
-                out.extend(q);
-                out.extend(tail);
+                o[..4].copy_from_slice(&q);
+                o[4..].copy_from_slice(&tail);
             }
             Ok(())
         };
-    for m in 0..d.m {
+    let line_len = d.np * D_M;
+    for (m, lane) in x.map_lanes.chunks_exact_mut(3 * line_len).enumerate() {
         let id = s.map_lane_ids[m];
         if id == NO_ELEMENT {
-            x.map_lanes.extend(std::iter::repeat_n(0.0, 3 * d.np * D_M));
-            x.map_lanes_mask.push(false);
             continue;
         }
-        let e = element(id, crate::schema::col::MAP_LANE_IDS, true)?;
+        let e = element(id, col::MAP_LANE_IDS, true)?;
         let tail = [
             e.speed,
             e.category,
@@ -350,32 +518,20 @@ fn expand(
             s.map_lane_on_route[m] as u8 as f32,
             1.0,
         ];
-        for line in &e.lines {
-            push_line(
-                &mut x.map_lanes,
-                line,
-                tail,
-                crate::schema::col::MAP_LANE_IDS,
-            )?;
+        for (line, o) in e.lines.iter().zip(lane.chunks_exact_mut(line_len)) {
+            put_line(o, line, tail, col::MAP_LANE_IDS)?;
         }
-        x.map_lanes_mask.push(true);
+        x.map_lanes_mask[m] = true;
     }
-    for p in 0..d.p {
+    for (p, poly) in x.map_polygons.chunks_exact_mut(line_len).enumerate() {
         let id = s.map_polygon_ids[p];
         if id == NO_ELEMENT {
-            x.map_polygons.extend(std::iter::repeat_n(0.0, d.np * D_M));
-            x.map_polygons_mask.push(false);
             continue;
         }
-        let e = element(id, crate::schema::col::MAP_POLYGON_IDS, false)?;
+        let e = element(id, col::MAP_POLYGON_IDS, false)?;
         let tail = [e.speed, e.category, TL_UNKNOWN, 0.0, 1.0];
-        push_line(
-            &mut x.map_polygons,
-            &e.lines[0],
-            tail,
-            crate::schema::col::MAP_POLYGON_IDS,
-        )?;
-        x.map_polygons_mask.push(true);
+        put_line(poly, &e.lines[0], tail, col::MAP_POLYGON_IDS)?;
+        x.map_polygons_mask[p] = true;
     }
     let e_per = s.route_element_ids.len() / d.l.max(1);
     for r in 0..d.l {
@@ -389,7 +545,7 @@ fn expand(
             let i = r * d.r + k;
             if s.routes_point_valid[i] {
                 let hh = s.routes[i * 3 + 2] as f64;
-                x.routes.extend([
+                x.routes[i * D_M..(i + 1) * D_M].copy_from_slice(&[
                     s.routes[i * 3],
                     s.routes[i * 3 + 1],
                     hh.cos() as f32,
@@ -400,20 +556,30 @@ fn expand(
                     1.0,
                     1.0,
                 ]);
-            } else {
-                x.routes.extend([0.0; D_M]);
             }
         }
     }
-    for &k in &s.knn_agents {
-        x.knn_agents.push(if k == u16::MAX { 0 } else { k as i64 });
-        x.knn_agents_mask.push(k != u16::MAX);
-    }
-    for &k in &s.knn_map {
-        x.knn_map.push(if k == u16::MAX { 0 } else { k as i64 });
-        x.knn_map_mask.push(k != u16::MAX);
-    }
-    Ok(x)
+    let knn = |idx: &mut [i64], mask: &mut [bool], v: &[u16], column: &str| -> Result<()> {
+        if idx.len() != v.len() {
+            return Err(at.err(
+                column,
+                format!("{} values, expected {}", v.len(), idx.len()),
+            ));
+        }
+        for ((i, m), &k) in idx.iter_mut().zip(mask.iter_mut()).zip(v) {
+            *i = if k == u16::MAX { 0 } else { k as i64 };
+            *m = k != u16::MAX;
+        }
+        Ok(())
+    };
+    knn(
+        x.knn_agents,
+        x.knn_agents_mask,
+        &s.knn_agents,
+        col::KNN_AGENTS,
+    )?;
+    knn(x.knn_map, x.knn_map_mask, &s.knn_map, col::KNN_MAP)?;
+    Ok(())
 }
 
 /// A sample located in the cache: shard file and row.
@@ -423,16 +589,21 @@ struct Located {
     row: usize,
 }
 
-/// Assembles a batch from decoded samples.
+/// Assembles a batch from decoded samples: buffers are allocated once at their final size and
+/// each sample is expanded straight into its slices, in parallel. On failure the error of the
+/// first failing sample (in batch order) is returned.
 fn assemble_batch(
     items: &[Located],
     d: &Dims,
     step_s: f64,
     packs: &BTreeMap<String, Arc<PackGeometry>>,
 ) -> Result<Batch> {
-    let expanded: Vec<Expanded> = items
+    let mut b = alloc_batch(items.len(), d);
+    let outs = split_batch(&mut b, d);
+    let done: Vec<Result<()>> = items
         .par_iter()
-        .map(|it| {
+        .zip(outs)
+        .map(|(it, out)| {
             let at = RowRef {
                 path: it.path.as_path(),
                 row: it.row,
@@ -443,44 +614,13 @@ fn assemble_batch(
                     format!("no map pack for location `{}`", it.sample.id.location),
                 )
             })?;
-            expand(&it.sample, d, step_s, pack, &at)
+            expand(&it.sample, d, step_s, pack, &at, out)
         })
-        .collect::<Result<Vec<_>>>()?;
-    let mut b = Batch {
-        size: items.len(),
-        ..Default::default()
-    };
-    for (it, x) in items.iter().zip(expanded) {
-        let s = &it.sample;
-        b.tokens.push(s.id.token.clone());
-        b.locations.push(s.id.location.clone());
-        b.anchor.extend(s.id.anchor);
-        b.ego_history.extend(x.ego_history);
-        b.ego_history_mask.extend(&s.ego_history_valid);
-        b.ego_future.extend(&s.ego_future);
-        b.ego_future_mask.extend(&s.ego_future_valid);
-        b.ego_future_eval.extend(&s.ego_future_eval);
-        b.ego_future_eval_mask.extend(&s.ego_future_eval_valid);
-        b.agents.extend(x.agents);
-        b.agents_mask.extend(&s.agents_history_valid);
-        b.agents_future.extend(&s.agents_future);
-        b.agents_future_mask.extend(&s.agents_future_valid);
-        b.static_objects.extend(x.static_objects);
-        b.static_mask.extend(&s.static_valid);
-        b.map_lanes.extend(x.map_lanes);
-        b.map_lanes_mask.extend(x.map_lanes_mask);
-        b.map_polygons.extend(x.map_polygons);
-        b.map_polygons_mask.extend(x.map_polygons_mask);
-        b.routes.extend(x.routes);
-        b.routes_point_mask.extend(&s.routes_point_valid);
-        b.routes_mask.extend(&s.routes_valid);
-        b.mode_lat.push(s.mode_lat as i64);
-        b.mode_lon.push(s.mode_lon as i64);
-        b.mode.push(s.mode as i64);
-        b.knn_agents.extend(x.knn_agents);
-        b.knn_agents_mask.extend(x.knn_agents_mask);
-        b.knn_map.extend(x.knn_map);
-        b.knn_map_mask.extend(x.knn_map_mask);
+        .collect();
+    done.into_iter().collect::<Result<()>>()?;
+    for it in items {
+        b.tokens.push(it.sample.id.token.clone());
+        b.locations.push(it.sample.id.location.clone());
     }
     Ok(b)
 }
@@ -756,16 +896,16 @@ impl Producer {
         let (shards, reader) = self.spawn_reader(order);
         let mut incoming = shards.iter();
         let mut open: Vec<OpenShard> = Vec::with_capacity(window);
-        let mut pending: Vec<Located> = Vec::with_capacity(bs);
+        let mut pending: Vec<Drawn> = Vec::with_capacity(bs);
         let mut failed = false;
+        let mut shard_error = None;
         'draw: loop {
             while open.len() < window {
                 match incoming.next() {
                     Some(Ok(sh)) if sh.rows.is_empty() => {}
                     Some(Ok(sh)) => open.push(sh),
                     Some(Err(e)) => {
-                        let _ = tx.send(Err(e));
-                        failed = true;
+                        shard_error = Some(e);
                         break 'draw;
                     }
                     None => break,
@@ -782,26 +922,13 @@ impl Producer {
             let sh = &mut open[k];
             let r = sh.rows[sh.next];
             sh.next += 1;
-            let item = sh.decode_row(r, &layout);
-            let path = Arc::clone(&sh.path);
+            pending.push(sh.slice_row(r));
             if sh.next == sh.rows.len() {
                 open.remove(k);
             }
-            let sample = match item {
-                Ok(s) => s,
-                Err(e) => {
-                    let _ = tx.send(Err(e));
-                    failed = true;
-                    break;
-                }
-            };
-            pending.push(Located {
-                sample,
-                path,
-                row: r,
-            });
             if pending.len() == bs {
-                let b = assemble_batch(&pending, &d, step, &self.packs);
+                let b = decode_drawn(&pending, &layout)
+                    .and_then(|items| assemble_batch(&items, &d, step, &self.packs));
                 pending.clear();
                 let stop = b.is_err();
                 if tx.send(b).is_err() || stop {
@@ -812,8 +939,16 @@ impl Producer {
         }
         drop(shards);
         let _ = reader.join();
-        if !failed && !pending.is_empty() && !self.opts.drop_last {
-            let _ = tx.send(assemble_batch(&pending, &d, step, &self.packs));
+        if let Some(e) = shard_error {
+            // Rows drawn before the failing shard come first, as if decoded when drawn.
+            let _ = tx.send(decode_drawn(&pending, &layout).and(Err(e)));
+        } else if !failed && !pending.is_empty() {
+            let items = decode_drawn(&pending, &layout);
+            if !self.opts.drop_last {
+                let _ = tx.send(items.and_then(|it| assemble_batch(&it, &d, step, &self.packs)));
+            } else if let Err(e) = items {
+                let _ = tx.send(Err(e));
+            }
         }
     }
 }
@@ -832,12 +967,47 @@ struct OpenShard {
 }
 
 impl OpenShard {
-    /// Decodes row `r` of the shard.
-    fn decode_row(&self, r: usize, layout: &Layout) -> Result<Sample> {
+    /// Row `r` of the shard as a one-row record batch, decoded later (in parallel).
+    fn slice_row(&self, r: usize) -> Drawn {
         let bi = self.starts.partition_point(|&s| s <= r).saturating_sub(1);
         let local = r - self.starts[bi];
-        let one = self.batches[bi].slice(local, 1);
-        let mut v = decode_batch(&one, layout, &self.path).map_err(|e| match e {
+        Drawn {
+            one: self.batches[bi].slice(local, 1),
+            path: Arc::clone(&self.path),
+            row: r,
+        }
+    }
+}
+
+/// A drawn row not yet decoded: a one-row slice of its shard's record batch (shares the
+/// shard's buffers, so memory stays bounded by the open shards).
+struct Drawn {
+    one: arrow_array::RecordBatch,
+    path: Arc<PathBuf>,
+    row: usize,
+}
+
+/// Decodes drawn rows in parallel; on failure the error of the first failing row (in draw
+/// order) is returned, as if the rows had been decoded one at a time when drawn.
+fn decode_drawn(drawn: &[Drawn], layout: &Layout) -> Result<Vec<Located>> {
+    let decoded: Vec<Result<Located>> = drawn
+        .par_iter()
+        .map(|dr| {
+            Ok(Located {
+                sample: dr.decode(layout)?,
+                path: Arc::clone(&dr.path),
+                row: dr.row,
+            })
+        })
+        .collect();
+    decoded.into_iter().collect()
+}
+
+impl Drawn {
+    /// Decodes the row.
+    fn decode(&self, layout: &Layout) -> Result<Sample> {
+        let r = self.row;
+        let mut v = decode_batch(&self.one, layout, &self.path).map_err(|e| match e {
             CacheError::Decode {
                 path,
                 column,

@@ -222,7 +222,7 @@ fn stage_label(s: Stage) -> &'static str {
 fn train_stage(
     cfg: &TrainConfig,
     out: &Path,
-    device: &burn_device::Device,
+    device: &burn::tensor::Device,
     train_loader: &Loader,
     val_loader: &Loader,
     rasters: &Arc<Rasters>,
@@ -314,8 +314,4 @@ pub fn bench_train(json: bool) -> Result<()> {
         }
     }
     Ok(())
-}
-
-mod burn_device {
-    pub use burn::tensor::Device;
 }
