@@ -87,7 +87,8 @@ pub fn run(a: BenchArgs) -> Result<()> {
         bench_loader(&cache, a.json)?;
     }
     if all || what == "train" {
-        crate::cmd_train::bench_train(a.json)?;
+        let have = cache.join("manifest.json").exists();
+        crate::cmd_train::bench_train(a.json, have.then_some(cache.as_path()))?;
     }
     Ok(())
 }

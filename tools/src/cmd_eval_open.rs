@@ -15,7 +15,7 @@ use carp_train::device::{DeviceChoice, select};
 use carp_train::geometry::{OrientedBox, Pose};
 use carp_train::model::Planner;
 use carp_train::plan::plan;
-use carp_train::rewards::agent_boxes;
+use carp_train::rewards::{agent_boxes, ego_box, ego_size};
 use clap::Args;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -41,6 +41,9 @@ pub struct OpenLoopArgs {
     /// Print as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Evaluate on the training split instead (to tell overfitting from a train/eval mismatch).
+    #[arg(long)]
+    pub train_split: bool,
 }
 
 /// Open-loop results.
@@ -52,6 +55,14 @@ pub struct OpenLoopReport {
     pub ade: f64,
     /// FDE of the selected trajectory, m.
     pub fde: f64,
+    /// ADE of the mode selector's most probable mode (no rules), m.
+    pub top_ade: f64,
+    /// FDE of the mode selector's most probable mode (no rules), m.
+    pub top_fde: f64,
+    /// ADE of the ground-truth (positive) mode's trajectory, m: the generator alone.
+    pub positive_ade: f64,
+    /// Share of samples with a positive mode whose most probable mode is that mode.
+    pub selector_accuracy: f64,
     /// min over modes of ADE, m.
     pub min_ade: f64,
     /// min over modes of FDE, m.
@@ -66,6 +77,11 @@ pub struct OpenLoopReport {
     pub collision_rate: [f64; 3],
     /// Share of candidates leaving the drivable area: mean, min, max over samples.
     pub offroad_rate: [f64; 3],
+    /// Share of samples whose expert (logged) future overlaps a predicted agent: how often the
+    /// rule selector's safety check would reject the ground truth itself.
+    pub expert_collision_predicted: f64,
+    /// Share of samples whose expert future overlaps a logged agent future (should be ~0).
+    pub expert_collision_logged: f64,
     /// Share of candidates ending on their own route (lateral consistency).
     pub lateral_consistency: f64,
     /// Share of candidates ending in their own longitudinal interval.
@@ -87,7 +103,7 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
             ..LoaderOptions::default()
         },
         a.val_every,
-        true,
+        !a.train_split,
     )?;
     let rasters = Arc::new(Rasters::load(&a.cache, &loader)?);
     let r2 = Arc::clone(&rasters);
@@ -102,7 +118,7 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
         let batch = batch?;
         losses.push(carp_train::run::validation_loss(&planner, &batch, &cfg, &dev)? as f64);
         let out = plan(&planner, &batch, &cfg, &dev, &drivable)?;
-        acc.add(&batch, &d, &cfg, &out, &rasters);
+        acc.add(&batch, &d, &cfg, &out, &drivable);
     }
     if acc.n == 0 {
         bail!("{}: no validation samples", a.cache.display());
@@ -117,7 +133,22 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
             r.samples,
             ckpt.display()
         );
-        println!("  selected      ADE {:.3} m  FDE {:.3} m", r.ade, r.fde);
+        println!(
+            "  selected      ADE {:.3} m  FDE {:.3} m  (rule-augmented)",
+            r.ade, r.fde
+        );
+        println!(
+            "  top mode      ADE {:.3} m  FDE {:.3} m  (selector argmax, no rules)",
+            r.top_ade, r.top_fde
+        );
+        println!(
+            "  positive mode ADE {:.3} m  (the ground-truth mode's rollout)",
+            r.positive_ade
+        );
+        println!(
+            "  selector accuracy {:.3} (argmax = positive mode)",
+            r.selector_accuracy
+        );
         println!(
             "  best of modes ADE {:.3} m  FDE {:.3} m",
             r.min_ade, r.min_fde
@@ -136,6 +167,10 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
             r.offroad_rate[0], r.offroad_rate[1], r.offroad_rate[2]
         );
         println!(
+            "  expert future colliding: with predicted agents {:.3}, with logged agents {:.3}",
+            r.expert_collision_predicted, r.expert_collision_logged
+        );
+        println!(
             "  mode consistency: lateral {:.3}, longitudinal {:.3}",
             r.lateral_consistency, r.longitudinal_consistency
         );
@@ -148,11 +183,18 @@ struct Acc {
     n: usize,
     ade: f64,
     fde: f64,
+    top_ade: f64,
+    top_fde: f64,
+    pos_ade: f64,
+    pos_n: usize,
+    top_hits: usize,
     min_ade: f64,
     min_fde: f64,
     cv_ade: f64,
     cv_fde: f64,
     coll: Vec<f64>,
+    expert_pred: usize,
+    expert_logged: usize,
     off: Vec<f64>,
     lat_ok: usize,
     lon_ok: usize,
@@ -185,7 +227,7 @@ impl Acc {
         d: &Dims,
         cfg: &TrainConfig,
         out: &carp_train::plan::PlanOutput,
-        rasters: &Rasters,
+        drivable: carp_train::rewards::DrivableFn<'_>,
     ) {
         let steps = out.steps;
         let k = out.num_modes;
@@ -209,6 +251,28 @@ impl Acc {
             }
             self.min_ade += best_a;
             self.min_fde += best_f;
+            // The selector's own choice, without the rules.
+            let probs = &out.mode_probs[b * k..(b + 1) * k];
+            let top = (0..k)
+                .max_by(|&x, &y| probs[x].total_cmp(&probs[y]).then(y.cmp(&x)))
+                .unwrap_or(0);
+            if let Some((a, f)) = errors(cand(top), batch, b, d, steps) {
+                self.top_ade += a;
+                self.top_fde += f;
+            }
+            let positive = if cfg.ablation.mode_type == ModeType::LonLat {
+                batch.mode[b]
+            } else {
+                batch.mode_lon[b]
+            };
+            if positive >= 0 && (positive as usize) < k {
+                let p = positive as usize;
+                if let Some((a, _)) = errors(cand(p), batch, b, d, steps) {
+                    self.pos_ade += a;
+                    self.pos_n += 1;
+                    self.top_hits += (top == p) as usize;
+                }
+            }
             // Constant velocity from the present ego state (anchor frame).
             let o = (b * d.h1 + d.h1 - 1) * D_A;
             let (vx, vy) = (batch.ego_history[o + 4], batch.ego_history[o + 5]);
@@ -222,6 +286,7 @@ impl Acc {
             self.cv_ade += ca;
             self.cv_fde += cf;
             // Candidate safety.
+            let (el, ew) = ego_size(batch, b, d.h1);
             let (mut coll, mut off) = (0usize, 0usize);
             for m in 0..k {
                 let c = cand(m);
@@ -229,19 +294,14 @@ impl Acc {
                 let mut offroad = false;
                 for t in 0..steps.min(d.t) {
                     let (x, y, h) = (c[t * 3], c[t * 3 + 1], c[t * 3 + 2]);
-                    let centre = Pose::new(x + 1.461 * h.cos(), y + 1.461 * h.sin(), h);
-                    let ego = OrientedBox {
-                        pose: centre,
-                        length: 5.176,
-                        width: 2.297,
-                    };
+                    let ego = ego_box(Pose::new(x, y, h), el, ew);
                     if agent_boxes(batch, &out.agents, b, t, (d.n, d.h1, d.t))
                         .iter()
                         .any(|a| a.overlaps(&ego))
                     {
                         hit = true;
                     }
-                    if !rasters.drivable(batch, b, x, y) {
+                    if !drivable(batch, b, x, y) {
                         offroad = true;
                     }
                 }
@@ -265,6 +325,9 @@ impl Acc {
                     }
                 }
             }
+            let (ep, el_) = expert_collisions(batch, b, d, &out.agents, (el, ew));
+            self.expert_pred += ep as usize;
+            self.expert_logged += el_ as usize;
             self.coll.push(coll as f64 / k as f64);
             self.off.push(off as f64 / k as f64);
         }
@@ -282,6 +345,10 @@ impl Acc {
             samples: self.n,
             ade: self.ade / n,
             fde: self.fde / n,
+            top_ade: self.top_ade / n,
+            top_fde: self.top_fde / n,
+            positive_ade: self.pos_ade / self.pos_n.max(1) as f64,
+            selector_accuracy: self.top_hits as f64 / self.pos_n.max(1) as f64,
             min_ade: self.min_ade / n,
             min_fde: self.min_fde / n,
             cv_ade: self.cv_ade / n,
@@ -289,10 +356,54 @@ impl Acc {
             val_loss: 0.0,
             collision_rate: stats(&self.coll),
             offroad_rate: stats(&self.off),
+            expert_collision_predicted: self.expert_pred as f64 / n,
+            expert_collision_logged: self.expert_logged as f64 / n,
             lateral_consistency: self.lat_ok as f64 / self.cands.max(1) as f64,
             longitudinal_consistency: self.lon_ok as f64 / self.cands.max(1) as f64,
         }
     }
+}
+
+/// Whether sample `b`'s expert future overlaps (predicted agents, logged agent futures).
+fn expert_collisions(
+    batch: &Batch,
+    b: usize,
+    d: &Dims,
+    pred: &[f32],
+    (el, ew): (f32, f32),
+) -> (bool, bool) {
+    let (mut hit_pred, mut hit_logged) = (false, false);
+    for t in 0..d.t {
+        if !batch.ego_future_mask[b * d.t + t] {
+            continue;
+        }
+        let g = &batch.ego_future[(b * d.t + t) * 3..(b * d.t + t) * 3 + 3];
+        let ego = ego_box(Pose::new(g[0], g[1], g[2]), el, ew);
+        if agent_boxes(batch, pred, b, t, (d.n, d.h1, d.t))
+            .iter()
+            .any(|a| a.overlaps(&ego))
+        {
+            hit_pred = true;
+        }
+        for i in 0..d.n {
+            let present = batch.agents_mask[(b * d.n + i) * d.h1 + d.h1 - 1];
+            if !present || !batch.agents_future_mask[(b * d.n + i) * d.t + t] {
+                continue;
+            }
+            let a = ((b * d.n + i) * d.h1 + d.h1 - 1) * D_A;
+            let p = ((b * d.n + i) * d.t + t) * 3;
+            let f = &batch.agents_future[p..p + 3];
+            let agent = OrientedBox {
+                pose: Pose::new(f[0], f[1], f[2]),
+                length: batch.agents[a + 6].max(0.1),
+                width: batch.agents[a + 7].max(0.1),
+            };
+            if agent.overlaps(&ego) {
+                hit_logged = true;
+            }
+        }
+    }
+    (hit_pred, hit_logged)
 }
 
 /// The valid route nearest to `p` and the arc length of `p`'s nearest route point along it.
@@ -374,7 +485,7 @@ pub fn losses(
         generator += scalar(il_generator_loss(&planner, &bt, &pred, &ctx.cfg, &drop).0) as f64;
         n_batches += 1;
         let out = plan(&planner, &batch, &ctx.cfg, &ctx.device, &drivable)?;
-        acc.add(&batch, &d, &ctx.cfg, &out, &raster);
+        acc.add(&batch, &d, &ctx.cfg, &out, &drivable);
     }
     if n_batches == 0 {
         bail!("{}: no validation samples", cache.display());
@@ -386,4 +497,116 @@ pub fn losses(
         ade: r.ade,
         samples: r.samples,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use carp_train::plan::PlanOutput;
+    use carp_train::rule_selector::Selection;
+
+    /// One sample, 2 routes x 3 lon modes, expert straight along x at 1 m per step. Mode m's
+    /// candidate is the expert shifted sideways by `shift[m]` m, so its ADE and FDE are exactly
+    /// `shift[m]`; the rule-augmented selection is the 3 m candidate.
+    fn case(probs: [f32; 6], positive: i64) -> (OpenLoopReport, Batch) {
+        let mut cfg = TrainConfig {
+            features: carp_train::testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.ablation.horizon = 4;
+        let d = Dims::from_config(&cfg.features);
+        let mut batch = carp_train::testkit::synthetic_batch(&cfg.features, 1, 5);
+        for t in 0..d.t {
+            batch.ego_future[t * 3..t * 3 + 3].copy_from_slice(&[(t + 1) as f32, 0.0, 0.0]);
+            batch.ego_future_mask[t] = true;
+        }
+        batch.mode[0] = positive;
+        batch.agents_mask.iter_mut().for_each(|m| *m = false);
+        let shift = [5.0f32, 0.0, 2.0, 3.0, 5.0, 5.0];
+        let mut candidates = vec![];
+        for s in shift {
+            for t in 0..4 {
+                candidates.extend_from_slice(&[(t + 1) as f32, s, 0.0]);
+            }
+        }
+        let selected = candidates[3 * 12..4 * 12].to_vec();
+        let out = PlanOutput {
+            candidates,
+            mode_probs: probs.to_vec(),
+            agents: vec![0.0; d.n * d.t * 3],
+            selections: vec![Selection {
+                index: Some(3),
+                trajectory: selected,
+                scores: vec![0.0; 6],
+                safe: vec![true; 6],
+            }],
+            num_modes: 6,
+            steps: 4,
+        };
+        let mut acc = Acc::default();
+        let all_drivable = |_: &Batch, _: usize, _: f32, _: f32| true;
+        acc.add(&batch, &d, &cfg, &out, &all_drivable);
+        (acc.report(), batch)
+    }
+
+    #[test]
+    fn top_mode_positive_mode_and_accuracy_by_hand() {
+        // The selector's favourite is mode 2 (2 m off), the positive mode is 1 (exact).
+        let (r, _) = case([0.1, 0.2, 0.4, 0.1, 0.1, 0.1], 1);
+        assert_eq!(r.samples, 1);
+        assert!(
+            (r.ade - 3.0).abs() < 1e-6 && (r.fde - 3.0).abs() < 1e-6,
+            "{r:?}"
+        );
+        assert!((r.top_ade - 2.0).abs() < 1e-6 && (r.top_fde - 2.0).abs() < 1e-6);
+        assert!(r.positive_ade.abs() < 1e-6 && r.min_ade.abs() < 1e-6);
+        assert_eq!(r.selector_accuracy, 0.0);
+        // Favourite = positive: accuracy 1 and the top mode is exact.
+        let (r, _) = case([0.1, 0.5, 0.1, 0.1, 0.1, 0.1], 1);
+        assert_eq!(r.selector_accuracy, 1.0);
+        assert!(r.top_ade.abs() < 1e-6);
+        // No positive mode: accuracy and positive ADE have no samples (reported 0).
+        let (r, _) = case([0.1, 0.5, 0.1, 0.1, 0.1, 0.1], -1);
+        assert_eq!((r.selector_accuracy, r.positive_ade), (0.0, 0.0));
+    }
+
+    #[test]
+    fn expert_collisions_by_hand() {
+        let (_, mut batch) = case([0.1, 0.5, 0.1, 0.1, 0.1, 0.1], 1);
+        let cfg = carp_train::testkit::tiny_features();
+        let d = Dims::from_config(&cfg);
+        // Agent 0 present, 4 x 2: predicted parked at (9.5, 0); logged future 20 m to the side.
+        batch.agents_mask[d.h1 - 1] = true;
+        let a = (d.h1 - 1) * D_A;
+        batch.agents[a + 6] = 4.0;
+        batch.agents[a + 7] = 2.0;
+        let mut pred = vec![0.0f32; d.n * d.t * 3];
+        for t in 0..d.t {
+            pred[t * 3] = 9.5;
+            batch.agents_future[t * 3..t * 3 + 3].copy_from_slice(&[9.5, 20.0, 0.0]);
+            batch.agents_future_mask[t] = true;
+        }
+        let (el, ew) = (4.0, 2.0);
+        // Expert rear axle reaches x = 4 at the last step: front at 4 + 1.461 + 2 = 7.461 < 7.5
+        // (the agent's rear) -> no overlap; one more metre (x = 5) would overlap.
+        assert_eq!(
+            expert_collisions(&batch, 0, &d, &pred, (el, ew)),
+            (false, false)
+        );
+        for t in 0..d.t {
+            pred[t * 3] = 8.5;
+        }
+        assert_eq!(
+            expert_collisions(&batch, 0, &d, &pred, (el, ew)),
+            (true, false)
+        );
+        // Logged future on the path too (8.5, 0).
+        for t in 0..d.t {
+            batch.agents_future[t * 3..t * 3 + 2].copy_from_slice(&[8.5, 0.0]);
+        }
+        assert_eq!(
+            expert_collisions(&batch, 0, &d, &pred, (el, ew)),
+            (true, true)
+        );
+    }
 }

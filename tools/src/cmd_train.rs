@@ -264,6 +264,13 @@ fn train_stage(
     let first = report.losses.first().copied().unwrap_or(f32::NAN);
     let last = report.losses.last().copied().unwrap_or(f32::NAN);
     println!(
+        "  stage {}: loader share of step time {:.3} % (waited {:.2} s for batches, {:.1} s of compute)",
+        stage_label(cfg.training.stage),
+        100.0 * report.loader_share(),
+        report.data_wait_s,
+        report.compute_s
+    );
+    println!(
         "  stage {}: {} steps, {} epochs, loss {first:.4} -> {last:.4}, val {:?}{}",
         stage_label(cfg.training.stage),
         report.steps,
@@ -286,7 +293,9 @@ fn train_stage(
 
 /// `carp bench --what train`: training samples/s (IL and RL, batch 64) on the CPU backend and
 /// the loader's share of a step.
-pub fn bench_train(json: bool) -> Result<()> {
+/// With `cache` (a built cache), also runs a few real IL steps of the same model fed by the
+/// streaming loader and reports the loader's share of step time as measured inside the loop.
+pub fn bench_train(json: bool, cache: Option<&Path>) -> Result<()> {
     let text = std::fs::read_to_string("configs/train/default.yaml")
         .context("reading configs/train/default.yaml (run from the repository root)")?;
     let mut cfg = TrainConfig::from_yaml(&text, "configs/train/default.yaml")?;
@@ -313,5 +322,88 @@ pub fn bench_train(json: bool) -> Result<()> {
             println!("{name:<46} {v:>10.1} samples/s   target (GPU) >= 1632 RL");
         }
     }
+    let Some(cache) = cache else {
+        if !json {
+            println!(
+                "(no cache given: loader share of step time not measured; run --what loader first)"
+            );
+        }
+        return Ok(());
+    };
+    // Real steps through `train` with the loader: IL on the cache's training split.
+    let steps = 4u64;
+    let mut c = cfg.clone();
+    c.training.stage = Stage::Il;
+    c.training.max_steps = steps;
+    c.training.epochs = 1;
+    c.training.checkpoint_every = 0;
+    let loader = Loader::open(
+        cache,
+        LoaderOptions {
+            batch_size: 64,
+            shuffle: true,
+            prefetch: 4,
+            ..LoaderOptions::default()
+        },
+    )?;
+    let diffs = config_differences(&c.features, &loader.manifest().identity.feature_config);
+    if !diffs.is_empty() {
+        bail!(
+            "{}: cache feature config differs from configs/train/default.yaml: {}",
+            cache.display(),
+            diffs.join("; ")
+        );
+    }
+    let rasters = Arc::new(Rasters::load(cache, &loader)?);
+    let r2 = Arc::clone(&rasters);
+    let drivable = move |b: &Batch, i: usize, x: f32, y: f32| r2.drivable(b, i, x, y);
+    let dir = tempfile_dir(cache)?;
+    let opts = TrainOptions {
+        out_dir: dir.clone(),
+        device,
+        drivable: &drivable,
+        resume: false,
+    };
+    let report = train(
+        &c,
+        &opts,
+        |e| {
+            loader
+                .iter_epoch(e as u64)
+                .map(|b| b.map_err(|e| e.to_string()))
+        },
+        std::iter::empty,
+        &mut |_| {},
+    )?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let share = 100.0 * report.loader_share();
+    let rate = (report.steps * 64) as f64 / report.compute_s.max(1e-9);
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"metric": "loader share of IL step time (real cache, batch 64)",
+                "value": share, "unit": "%", "steps": report.steps,
+                "data_wait_s": report.data_wait_s, "compute_s": report.compute_s,
+                "compute_samples_per_s": rate})
+        );
+    } else {
+        println!(
+            "{:<46} {share:>10.3} %           ({} steps: waited {:.3} s for batches, {:.1} s compute, {rate:.1} samples/s)",
+            "loader share of IL step time (real cache)",
+            report.steps,
+            report.data_wait_s,
+            report.compute_s
+        );
+    }
     Ok(())
+}
+
+/// A fresh scratch run folder beside `cache` for the benchmark's throwaway checkpoints.
+fn tempfile_dir(cache: &Path) -> Result<PathBuf> {
+    let dir = cache
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(format!("bench-train-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
 }

@@ -22,8 +22,12 @@ pub struct MetricRecord {
     pub lr: f64,
     /// Total loss (train for steps, validation for epochs).
     pub loss: f32,
-    /// Training throughput (samples per second).
+    /// Training throughput (samples per second of compute: forward, backward, optimiser).
     pub samples_per_s: f64,
+    /// Seconds the step waited for its batch from the loader (0 for epoch records).
+    pub data_wait_s: f64,
+    /// Seconds of the step's compute (0 for epoch records).
+    pub compute_s: f64,
     /// Named loss terms in a stable order.
     pub terms: Vec<(String, f32)>,
 }

@@ -34,6 +34,24 @@ pub struct StepRewards {
     pub displacement: Vec<f32>,
 }
 
+/// Distance from the ego's rear axle (the pose the features store) to its box centre, m
+/// (nuPlan's Chrysler Pacifica parameters, as in the devkit's `get_pacifica_parameters`).
+pub const REAR_AXLE_TO_CENTER: f32 = 1.461;
+
+/// The ego's footprint for a rear-axle `pose`: the box centre sits `REAR_AXLE_TO_CENTER` ahead.
+pub fn ego_box(pose: Pose, length: f32, width: f32) -> OrientedBox {
+    let (s, c) = pose.h.sin_cos();
+    OrientedBox {
+        pose: Pose::new(
+            pose.x + REAR_AXLE_TO_CENTER * c,
+            pose.y + REAR_AXLE_TO_CENTER * s,
+            pose.h,
+        ),
+        length,
+        width,
+    }
+}
+
 /// Ego length and width from the last history frame (devkit Pacifica defaults when absent).
 pub fn ego_size(batch: &Batch, b: usize, h1: usize) -> (f32, f32) {
     let o = (b * h1 + h1 - 1) * D_A;
@@ -99,11 +117,7 @@ pub fn step_rewards(
             } else {
                 0.0
             };
-            let ego_box = OrientedBox {
-                pose,
-                length: el,
-                width: ew,
-            };
+            let ego_box = ego_box(pose, el, ew);
             let coll = agent_boxes(batch, pred, b, t, dims)
                 .iter()
                 .any(|a| a.overlaps(&ego_box));
@@ -133,6 +147,30 @@ mod tests {
     use crate::testkit;
 
     #[test]
+    fn ego_box_is_centred_ahead_of_the_rear_axle() {
+        // Rear axle at (5, 0) heading 0, 4 m long: centre 6.461, front 8.461; an agent whose rear
+        // is at 8.0 (centre 10, 4 m long) overlaps, though a box centred on the axle (front 7.0)
+        // would not.
+        let agent = OrientedBox {
+            pose: Pose::new(10.0, 0.0, 0.0),
+            length: 4.0,
+            width: 2.0,
+        };
+        let b = ego_box(Pose::new(5.0, 0.0, 0.0), 4.0, 2.0);
+        assert!((b.pose.x - 6.461).abs() < 1e-6 && b.pose.y.abs() < 1e-6);
+        assert!(b.overlaps(&agent));
+        let axle_centred = OrientedBox {
+            pose: Pose::new(5.0, 0.0, 0.0),
+            length: 4.0,
+            width: 2.0,
+        };
+        assert!(!axle_centred.overlaps(&agent));
+        // Heading +90 deg: the centre moves along +y.
+        let up = ego_box(Pose::new(1.0, 2.0, std::f32::consts::FRAC_PI_2), 4.0, 2.0);
+        assert!((up.pose.x - 1.0).abs() < 1e-5 && (up.pose.y - 3.461).abs() < 1e-5);
+    }
+
+    #[test]
     fn constructed_collision_and_offroad() {
         let cfg = testkit::tiny_features();
         let mut batch = testkit::synthetic_batch(&cfg, 1, 7);
@@ -154,9 +192,10 @@ mod tests {
         for s in 0..t {
             pred[s * 3] = 10.0;
         }
-        // Ego rollout (expert at (1,0), (2,0), (3,0)): step 0 at (1, 0): no error; step 1 at (7, 0):
-        // 5 m error and the ego front (9.0) passes the agent rear (8.0) -> collision; step 2 at
-        // (3, 3): 3 m error and the left corners at y = 4 leave the road |y| <= 3.5 -> off-road.
+        // Ego rollout (rear axle; the box centre is 1.461 m ahead): step 0 at (1, 0): no error, front
+        // at 4.461 short of the agent's rear (8.0); step 1 at (7, 0): 5 m error and the front (10.461)
+        // passes the agent rear -> collision; step 2 at (3, 3): 3 m error and the left corners at
+        // y = 4 leave the road |y| <= 3.5 -> off-road.
         let ego = [1.0, 0.0, 0.0, 7.0, 0.0, 0.0, 3.0, 3.0, 0.0];
         let drivable = |_: &Batch, _: usize, _x: f32, y: f32| y.abs() <= 3.5;
         let all = RewardTerms {

@@ -4,8 +4,8 @@
 
 use carp_cache::Batch;
 
-use crate::geometry::{OrientedBox, Pose};
-use crate::rewards::{DrivableFn, agent_boxes, ego_size};
+use crate::geometry::Pose;
+use crate::rewards::{DrivableFn, agent_boxes, ego_box, ego_size};
 
 /// Weights of the selector.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,11 +74,7 @@ pub fn select(
         for t in 0..steps {
             let i = (c * steps + t) * 3;
             let pose = Pose::new(cands[i], cands[i + 1], cands[i + 2]);
-            let bx = OrientedBox {
-                pose,
-                length: el,
-                width: ew,
-            };
+            let bx = ego_box(pose, el, ew);
             if agent_boxes(batch, pred, b, t, dims)
                 .iter()
                 .any(|a| a.overlaps(&bx))

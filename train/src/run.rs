@@ -56,6 +56,17 @@ pub struct TrainReport {
     pub rewards: Vec<f32>,
     /// Newest checkpoint.
     pub checkpoint: Option<PathBuf>,
+    /// Seconds this run's steps waited for batches from the loader.
+    pub data_wait_s: f64,
+    /// Seconds of this run's step compute (forward, backward, optimiser).
+    pub compute_s: f64,
+}
+
+impl TrainReport {
+    /// The loader's share of step time, data wait / (data wait + compute), measured in the loop.
+    pub fn loader_share(&self) -> f64 {
+        self.data_wait_s / (self.data_wait_s + self.compute_s).max(1e-12)
+    }
 }
 
 /// Progress callback payload.
@@ -202,6 +213,7 @@ where
         val_losses: vec![],
     };
     let mut rewards = Vec::new();
+    let (mut data_wait_s, mut compute_s) = (0.0f64, 0.0f64);
     if opts.resume
         && let Some(dir) = checkpoint::latest(run)?
     {
@@ -227,7 +239,14 @@ where
     };
     'epochs: while state.epoch < cfg.training.epochs {
         let epoch = state.epoch;
-        for (i, item) in batches(epoch).into_iter().enumerate() {
+        let mut epoch_batches = batches(epoch).into_iter().enumerate();
+        loop {
+            // Time spent waiting on the loader (decode + expansion not hidden by prefetch).
+            let tw = Instant::now();
+            let Some((i, item)) = epoch_batches.next() else {
+                break;
+            };
+            let wait = tw.elapsed().as_secs_f64();
             if i < state.batch_in_epoch {
                 continue;
             }
@@ -268,7 +287,10 @@ where
             if let Some((_, r)) = vals.iter().find(|(k, _)| *k == "reward_mean") {
                 rewards.push(*r);
             }
-            let sps = batch.size as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+            let compute = t0.elapsed().as_secs_f64();
+            let sps = batch.size as f64 / compute.max(1e-9);
+            data_wait_s += wait;
+            compute_s += compute;
             log.write(&MetricRecord {
                 kind: "step",
                 stage: stage.into(),
@@ -277,6 +299,8 @@ where
                 lr: state.schedule.lr,
                 loss: lv,
                 samples_per_s: sps,
+                data_wait_s: wait,
+                compute_s: compute,
                 terms: vals.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
             })?;
             progress(&Progress {
@@ -311,6 +335,8 @@ where
                 lr: state.schedule.lr,
                 loss: vl,
                 samples_per_s: 0.0,
+                data_wait_s: 0.0,
+                compute_s: 0.0,
                 terms: vec![],
             })?;
         }
@@ -331,6 +357,8 @@ where
         val_losses: state.val_losses,
         rewards,
         checkpoint: last_ckpt,
+        data_wait_s,
+        compute_s,
     })
 }
 
@@ -502,7 +530,7 @@ mod training_tests {
     #[test]
     fn rl_mean_reward_rises() {
         let dir = tempfile::tempdir().unwrap();
-        let r = two_stage(Stage::Rl, 120, dir.path());
+        let r = two_stage(Stage::Rl, 200, dir.path());
         let head: f32 = r.rewards[..10].iter().sum::<f32>() / 10.0;
         let tail: f32 = r.rewards[r.rewards.len() - 10..].iter().sum::<f32>() / 10.0;
         // Rewards are negative (displacement error + penalties): the penalty must shrink by half.
