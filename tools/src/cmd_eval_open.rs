@@ -440,7 +440,7 @@ pub struct OpenLosses {
     pub selector_loss: f64,
     /// Mean IL generator loss (L1 of the positive-mode rollout to the expert).
     pub generator_loss: f64,
-    /// ADE of the selected trajectory.
+    /// ADE of the mode selector's top mode (the learned planner's open-loop output).
     pub ade: f64,
     /// Samples evaluated.
     pub samples: usize,
@@ -494,7 +494,7 @@ pub fn losses(
     Ok(OpenLosses {
         selector_loss: sel / n_batches as f64,
         generator_loss: generator / n_batches as f64,
-        ade: r.ade,
+        ade: r.top_ade,
         samples: r.samples,
     })
 }

@@ -64,8 +64,8 @@ pub fn markdown(description: &str, rows: &[Row]) -> String {
     let mut s = format!("# {}\n\n", md_cell(description.trim()));
     s.push_str(
         "Closed-loop metrics (non-reactive, CLS-NR and its sub-scores) in percent as in the paper; \
-         selector loss, generator loss and ADE open loop on the validation split (lower is better). \
-         Best value per column in **bold**.\n\n",
+         selector loss, generator loss and ADE (of the mode selector's top mode) open loop on the \
+         validation split (lower is better). Best value per column in **bold**.\n\n",
     );
     s.push_str("| # | variant |");
     for c in COLUMNS {
@@ -202,7 +202,7 @@ mod tests {
         let expected = "\
 # Table abla-rl / rows 1-2
 
-Closed-loop metrics (non-reactive, CLS-NR and its sub-scores) in percent as in the paper; selector loss, generator loss and ADE open loop on the validation split (lower is better). Best value per column in **bold**.
+Closed-loop metrics (non-reactive, CLS-NR and its sub-scores) in percent as in the paper; selector loss, generator loss and ADE (of the mode selector's top mode) open loop on the validation split (lower is better). Best value per column in **bold**.
 
 | # | variant | CLS-NR | S-CR | S-Area | S-PR | S-Comfort | selector loss | generator loss | ADE (m) |
 |---|---|---|---|---|---|---|---|---|---|
