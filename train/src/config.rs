@@ -52,9 +52,10 @@ pub struct ModelConfig {
     pub dropout: f64,
     /// Feed-forward width as a multiple of D.
     pub ff_mult: usize,
-    /// Lower clamp of the policy log-std.
+    /// Lower clamp of the policy log-std (raw, in units of the generator's ACTION_SCALE).
     pub log_std_min: f64,
-    /// Upper clamp of the policy log-std.
+    /// Upper clamp of the policy log-std (raw; 0 = at most one action unit: 5 m, 1 m, 0.2 rad per
+    /// step). Not in the paper; with 2, PPO let the std drift up until the sampled rollouts collapsed.
     pub log_std_max: f64,
 }
 
@@ -67,7 +68,7 @@ impl Default for ModelConfig {
             dropout: 0.1,
             ff_mult: 4,
             log_std_min: -5.0,
-            log_std_max: 2.0,
+            log_std_max: 0.0,
         }
     }
 }
