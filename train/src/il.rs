@@ -122,7 +122,7 @@ pub fn il_generator_loss(
     spec.route_keep = drop.positive_route_keep(bt, l);
     spec.hist_keep = drop.hist_keep.clone();
     let steps = cfg.ablation.horizon;
-    let enc = planner.generator_encoders(cfg.ablation.backbone_sharing);
+    let enc = planner.generator_backbone(cfg.ablation.backbone_sharing);
     let ro = rollout(
         &planner.generator,
         enc,

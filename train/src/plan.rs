@@ -54,7 +54,7 @@ pub fn plan(
     let nm = n_lat * d.lon;
     let spec = ViewSpec::all_modes(batch.size, n_lat, d.lon);
     let steps = cfg.ablation.horizon;
-    let enc = p.generator_encoders(cfg.ablation.backbone_sharing);
+    let enc = p.generator_backbone(cfg.ablation.backbone_sharing);
     let ro = rollout(
         &p.generator,
         enc,

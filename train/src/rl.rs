@@ -64,7 +64,7 @@ pub fn collect(
     spec.route_keep = drop.positive_route_keep(bt_plain, d.l);
     spec.hist_keep = drop.hist_keep.clone();
     let noise: Vec<f32> = (0..b * steps * 3).map(|_| rng.normal()).collect();
-    let enc = old.generator_encoders(cfg.ablation.backbone_sharing);
+    let enc = old.generator_backbone(cfg.ablation.backbone_sharing);
     let ro = rollout(
         &old.generator,
         enc,
@@ -152,7 +152,7 @@ pub fn ppo_loss(
     let up1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [x]), &dev);
     let actions = Tensor::<2>::from_data(TensorData::new(perm(&exp.actions, 3), [x, 3]), &dev);
     let scene = IvmScene::new(bt);
-    let enc = planner.generator_encoders(cfg.ablation.backbone_sharing);
+    let enc = planner.generator_backbone(cfg.ablation.backbone_sharing);
     let o = planner.generator.step(
         enc,
         &scene,

@@ -3,7 +3,7 @@
 
 use burn::tensor::{Device, Tensor, TensorData};
 
-use crate::model::Encoders;
+use crate::model::Backbone;
 use crate::model::generator::{Generator, StepOutput, apply_action};
 use crate::model::ivm::{IvmScene, ViewState};
 use crate::tensors::{BatchTensors, to_vec};
@@ -94,7 +94,7 @@ fn f1(v: &[f32], dev: &Device) -> Tensor<1> {
 #[allow(clippy::too_many_arguments)]
 pub fn rollout(
     gen_: &Generator,
-    enc: &Encoders,
+    enc: &Backbone,
     bt: &BatchTensors,
     pred: &Tensor<4>,
     spec: &ViewSpec,

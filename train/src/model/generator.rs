@@ -1,15 +1,15 @@
 //! Autoregressive trajectory generator: at every step the IVM view of the current state is
-//! encoded, a mode query (route feature ⊕ j/N_lon, or a learned query for vanilla
+//! encoded (PointNets, then the backbone's self-attention fusion), a mode query (route feature ⊕ j/N_lon, or a learned query for vanilla
 //! autoregression) cross-attends to it, and a Gaussian policy head (mean, log-std of the next
 //! pose x, y, heading) and a value head read the result.
 
 use burn::module::Module;
-use burn::nn::transformer::{TransformerDecoder, TransformerDecoderInput};
+use burn::nn::transformer::{TransformerDecoder, TransformerDecoderInput, TransformerEncoderInput};
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::{Device, Tensor};
 
 use super::Mlp;
-use super::encoder::Encoders;
+use super::encoder::Backbone;
 use super::ivm::{IvmOptions, IvmScene, ViewState, view_tokens};
 use super::selector::decoder_config;
 use crate::config::{Autoregression, ModeType, TrainConfig};
@@ -35,8 +35,9 @@ pub struct StepOutput {
 /// The generator network.
 #[derive(Module, Debug)]
 pub struct Generator {
-    /// Own encoders (unused under backbone sharing).
-    pub enc: Encoders,
+    /// Own PointNets + self-attention fusion (unused under backbone sharing, where the
+    /// selector's backbone encodes the views: "the same backbone network architecture").
+    pub backbone: Backbone,
     /// Linear(2D -> D) of the mode query.
     pub mode_proj: Linear,
     /// Learned query of vanilla autoregression.
@@ -74,7 +75,7 @@ impl Generator {
             .max(1.min(f.num_map_lanes));
         let k_polys = km.saturating_sub(k_lanes).min(f.num_map_polygons);
         Self {
-            enc: Encoders::new(d, dev),
+            backbone: Backbone::new(cfg, dev),
             mode_proj: LinearConfig::new(2 * d, d).init(dev),
             vanilla_query: LinearConfig::new(1, d).init(dev),
             decoder: decoder_config(cfg).init(dev),
@@ -98,7 +99,7 @@ impl Generator {
     /// route keep flags `route_keep` [X] (mode dropout) and ego-history keep flags [X].
     pub fn step(
         &self,
-        enc: &Encoders,
+        bb: &Backbone,
         scene: &IvmScene,
         view: &ViewState,
         lon: Tensor<1>,
@@ -108,6 +109,7 @@ impl Generator {
         let x = view.batch_idx.len();
         let dev = view.ego_pose.device();
         let tok = view_tokens(scene, view, &self.ivm, hist_keep);
+        let enc = &bb.enc;
         let (ego_f, ego_v) = enc.agent.forward(tok.ego.0, tok.ego.1);
         let (ag_f, ag_v) = enc.agent.forward(tok.agents.0, tok.agents.1);
         let (ln_f, ln_v) = enc.lane.forward(tok.lanes.0, tok.lanes.1);
@@ -115,6 +117,11 @@ impl Generator {
         let d = ego_f.dims()[2];
         let memory = Tensor::cat(vec![ego_f, ag_f, ln_f, pg_f], 1);
         let pad = Tensor::cat(vec![ego_v, ag_v, ln_v, pg_v], 1).lower_elem(0.5);
+        // Fuse the view's tokens by self-attention as the s_0 backbone does (the ego token is
+        // always valid, so no row is fully padded).
+        let memory = bb
+            .fusion
+            .forward(TransformerEncoderInput::new(memory).mask_pad(pad.clone()));
         let query = if self.consistent {
             let route = if self.lon_lat {
                 let (rf, _) = enc.route.forward(tok.route.0, tok.route.1);

@@ -2,6 +2,9 @@
 //! predicted poses for step t) and K nearest lanes / polygons to the current ego pose, K_r route
 //! points from the route point nearest the ego, all re-centred and rotated to the ego pose, with
 //! time indices shifted so the current step is t = 0.
+//!
+//! Simplification: each agent enters a step's view as its one pose at that step (with velocity,
+//! size and category), not as the paper's window of its last H poses.
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use carp_cache::batch::{D_A, D_M};

@@ -66,12 +66,13 @@ impl Planner {
         init::seeded(p, cfg.training.seed)
     }
 
-    /// The encoders the generator uses: its own, or the selector's with backbone sharing.
-    pub fn generator_encoders(&self, sharing: bool) -> &Encoders {
+    /// The backbone (PointNets + fusion) the generator encodes its views with: its own, or the
+    /// selector's with backbone sharing.
+    pub fn generator_backbone(&self, sharing: bool) -> &Backbone {
         if sharing {
-            &self.selector.backbone.enc
+            &self.selector.backbone
         } else {
-            &self.generator.enc
+            &self.generator.backbone
         }
     }
 }
