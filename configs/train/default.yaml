@@ -6,7 +6,7 @@ model:
   dropout: 0.1
   ff_mult: 4
   log_std_min: -5.0
-  log_std_max: 0.0
+  log_std_max: 0.0      # not in the paper: caps the policy std at one action unit (5 m, 1 m, 0.2 rad)
 training:
   stage: rl            # transition | il | rl
   batch_size: 64

@@ -2,6 +2,7 @@
 //! intersection (separating axis theorem), point-in-polygon, point–polygon distance and
 //! polyline projection (arc-length progress, lateral offset, heading).
 
+use carp_ingest::map::planar;
 use carp_ingest::map::{Point2, Polygon};
 
 /// Wraps an angle to (−π, π].
@@ -148,66 +149,20 @@ pub fn dist(a: Point2, b: Point2) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
-/// Distance from `p` to the segment `a–b`.
+/// Distance from `p` to the segment `a–b` (the map crate's planar helper).
 pub fn point_segment_distance(p: Point2, a: Point2, b: Point2) -> f64 {
-    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-    let l2 = dx * dx + dy * dy;
-    if l2 <= 0.0 {
-        return dist(p, a);
-    }
-    let t = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2).clamp(0.0, 1.0);
-    dist(p, [a[0] + t * dx, a[1] + t * dy])
+    planar::dist_point_segment(p, a, b)
 }
 
-fn ring_contains(ring: &[Point2], p: Point2) -> bool {
-    // Even-odd ray casting; points on an edge count as inside (nuplan-format §6b rule).
-    let n = ring.len();
-    if n < 3 {
-        return false;
-    }
-    let mut inside = false;
-    for i in 0..n {
-        let a = ring[i];
-        let b = ring[(i + 1) % n];
-        if on_segment(p, a, b) {
-            return true;
-        }
-        if (a[1] > p[1]) != (b[1] > p[1]) {
-            let x = a[0] + (p[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1]);
-            if p[0] < x {
-                inside = !inside;
-            }
-        }
-    }
-    inside
-}
-
-fn ring_distance(ring: &[Point2], p: Point2) -> f64 {
-    let n = ring.len();
-    (0..n)
-        .map(|i| point_segment_distance(p, ring[i], ring[(i + 1) % n]))
-        .fold(f64::INFINITY, f64::min)
-}
-
-/// True iff `p` lies in the polygon's exterior and in none of its holes (boundary = inside).
+/// True iff `p` lies in the polygon's exterior and in none of its holes; a point on any edge
+/// counts as inside (nuplan-format §6b rule, the map crate's `polygon_contains`).
 pub fn point_in_polygon(p: Point2, poly: &Polygon) -> bool {
-    ring_contains(&poly.exterior, p)
-        && !poly
-            .holes
-            .iter()
-            .any(|h| ring_contains(h, p) && ring_distance(h, p) > 1e-12)
+    planar::polygon_contains(poly, p)
 }
 
 /// Distance from `p` to the polygon area: 0 inside, else the distance to the nearest edge.
 pub fn point_polygon_distance(p: Point2, poly: &Polygon) -> f64 {
-    if point_in_polygon(p, poly) {
-        return 0.0;
-    }
-    let mut d = ring_distance(&poly.exterior, p);
-    for h in &poly.holes {
-        d = d.min(ring_distance(h, p));
-    }
-    d
+    planar::dist_point_polygon(p, poly)
 }
 
 /// Axis-aligned bounds `[min_x, min_y, max_x, max_y]` of a polygon's exterior.
