@@ -199,3 +199,79 @@ pub fn view_to_device(v: &ViewState, dev: &Device) -> ViewState {
         agent_vel: mv3(&v.agent_vel),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Planner;
+    use crate::testkit;
+    use burn::module::Module;
+    use carp_cache::Dims;
+
+    /// Mean rollout of every mode of `batch` with agent predictions `pred` (host [B, N, T, 3]).
+    fn rollout_of(
+        planner: &Planner,
+        cfg: &crate::TrainConfig,
+        batch: &carp_cache::Batch,
+        pred: &[f32],
+    ) -> Vec<f32> {
+        let dev = Device::flex();
+        let d = Dims::from_config(&cfg.features);
+        let bt = BatchTensors::from_batch(batch, &d, &dev).unwrap();
+        let pred = Tensor::<4>::from_data(
+            TensorData::new(pred.to_vec(), [batch.size, d.n, d.t, 3]),
+            &dev,
+        );
+        let spec = ViewSpec::all_modes(batch.size, d.l, d.lon);
+        let enc = planner.generator_backbone(cfg.ablation.backbone_sharing);
+        let ro = rollout(&planner.generator, enc, &bt, &pred, &spec, 4, 1.0, None);
+        to_vec(ro.trajectory())
+    }
+
+    #[test]
+    fn padded_agents_do_not_reach_the_generator_but_valid_ones_do() {
+        let _g = testkit::rng_lock();
+        let mut cfg = crate::TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.layers = 1;
+        cfg.model.heads = 2;
+        cfg.model.dropout = 0.0;
+        cfg.ablation.horizon = 4;
+        cfg.ablation.knn = false; // every agent slot enters the view, padded ones too
+        let dev = Device::flex();
+        let planner = Planner::new(&cfg, &dev).valid();
+        let d = Dims::from_config(&cfg.features);
+        let mut batch = testkit::synthetic_batch(&cfg.features, 1, 3);
+        // Agent 0 valid, agent 1 padded (no present frame).
+        for h in 0..d.h1 {
+            batch.agents_mask[h] = true;
+            batch.agents_mask[d.h1 + h] = false;
+        }
+        let mut pred = vec![0.0f32; d.n * d.t * 3];
+        for t in 0..d.t {
+            pred[t * 3..t * 3 + 3].copy_from_slice(&[10.0 + t as f32, 3.5, 0.0]);
+            pred[(d.t + t) * 3..(d.t + t) * 3 + 3].copy_from_slice(&[6.0, -3.5, 0.0]);
+        }
+        let base = rollout_of(&planner, &cfg, &batch, &pred);
+        // Moving the padded agent (its history and its predictions) changes nothing ...
+        let (mut b2, mut p2) = (batch.clone(), pred.clone());
+        for v in &mut b2.agents[d.h1 * carp_cache::batch::D_A..2 * d.h1 * carp_cache::batch::D_A] {
+            *v += 7.0;
+        }
+        for v in &mut p2[d.t * 3..2 * d.t * 3] {
+            *v -= 9.0;
+        }
+        assert_eq!(rollout_of(&planner, &cfg, &b2, &p2), base);
+        // ... while moving the valid agent's predictions changes the plan.
+        let mut p3 = pred.clone();
+        for v in &mut p3[..d.t * 3] {
+            *v -= 9.0;
+        }
+        let moved = rollout_of(&planner, &cfg, &batch, &p3);
+        let diff: f32 = moved.iter().zip(&base).map(|(a, b)| (a - b).abs()).sum();
+        assert!(diff > 1e-4, "valid agent had no effect ({diff})");
+    }
+}
