@@ -26,6 +26,7 @@ training:
   selector_weight: 1.0
   il_weight: 1.0
   side_task_weight: 1.0
+  grad_clip_norm: 0.0  # per-parameter gradient norm clip, 0 = off (the paper names none)
 ppo:
   gamma: 0.1
   gae_lambda: 0.9

@@ -113,6 +113,9 @@ pub struct TrainingConfig {
     pub il_weight: f64,
     /// Weight of the selector side task relative to the cross-entropy.
     pub side_task_weight: f64,
+    /// Clip each parameter's gradient to this L2 norm before the AdamW step (0 = off, as the
+    /// paper, which names none).
+    pub grad_clip_norm: f64,
 }
 
 impl Default for TrainingConfig {
@@ -136,6 +139,7 @@ impl Default for TrainingConfig {
             selector_weight: 1.0,
             il_weight: 1.0,
             side_task_weight: 1.0,
+            grad_clip_norm: 0.0,
         }
     }
 }
@@ -290,6 +294,12 @@ impl TrainConfig {
         if m.layers == 0 || m.ff_mult == 0 {
             return Err("`model.layers` and `model.ff_mult` must be > 0".into());
         }
+        if self.training.grad_clip_norm.is_nan() || self.training.grad_clip_norm < 0.0 {
+            return Err(format!(
+                "`training.grad_clip_norm` must be >= 0 (0 = off), got {}",
+                self.training.grad_clip_norm
+            ));
+        }
         if !(0.0..1.0).contains(&m.dropout) {
             return Err(format!(
                 "`model.dropout` must be in [0, 1), got {}",
@@ -421,6 +431,9 @@ mod tests {
         assert!(e.to_string().contains("rlx"), "{e}");
         let e = TrainConfig::from_yaml("ablation:\n  horizon: 9\n", "c").unwrap_err();
         assert!(e.to_string().contains("ablation.horizon"), "{e}");
+        let e = TrainConfig::from_yaml("training:\n  grad_clip_norm: -1.0\n", "c").unwrap_err();
+        assert!(e.to_string().contains("training.grad_clip_norm"), "{e}");
+        assert!(TrainConfig::from_yaml("training:\n  grad_clip_norm: 1.0\n", "c").is_ok());
     }
 
     #[test]

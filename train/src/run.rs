@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
+use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::{Device, Tensor};
 use carp_cache::{Batch, Dims};
@@ -87,6 +88,9 @@ fn optimizer(cfg: &TrainConfig) -> Optimizer {
         .with_beta_2(t.beta2 as f32)
         .with_epsilon(t.adam_eps as f32)
         .with_weight_decay(t.weight_decay as f32)
+        .with_grad_clipping(
+            (t.grad_clip_norm > 0.0).then(|| GradientClippingConfig::Norm(t.grad_clip_norm as f32)),
+        )
         .init()
 }
 
