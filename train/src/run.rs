@@ -89,7 +89,8 @@ fn optimizer(cfg: &TrainConfig) -> Optimizer {
         .with_epsilon(t.adam_eps as f32)
         .with_weight_decay(t.weight_decay as f32)
         .with_grad_clipping(
-            (t.grad_clip_norm > 0.0).then(|| GradientClippingConfig::Norm(t.grad_clip_norm as f32)),
+            (t.grad_clip_norm > 0.0)
+                .then_some(GradientClippingConfig::Norm(t.grad_clip_norm as f32)),
         )
         .init()
 }
