@@ -27,7 +27,10 @@ sed -e "s/^  stage: .*/  stage: il/" -e "s/^  epochs: .*/  epochs: $EPOCHS/" \
 
 # RL from the same frozen transition model (stage 1 is not repeated).
 TM="$OUT/run-il/transition/checkpoints/$(cat "$OUT/run-il/transition/checkpoints/latest")"
+# RL at lr 3e-4: at the small config's 1e-3, PPO's value loss spiked and the rollouts collapsed
+# for a hundred steps before recovering (measured on this data).
 sed -e "s/^  stage: .*/  stage: rl/" -e "s/^  max_steps: .*/  max_steps: $RL_STEPS/" \
+  -e "s/^  lr: .*/  lr: 3.0e-4/" \
   -e "s/^  checkpoint_every: .*/  checkpoint_every: 200/" configs/train/small.yaml > "$OUT/rl.yaml"
 printf '  init_from: %s\n' "$TM" >> "$OUT/rl.yaml"
 "$CARP" train --config "$OUT/rl.yaml" --cache "$OUT/cache" --out "$OUT/run-rl"
