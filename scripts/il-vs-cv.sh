@@ -20,15 +20,15 @@ CARP="${CARGO_TARGET_DIR:-target}/release/carp"
 "$CARP" cache build --index "$OUT/cache/index.arrow" --config configs/cache/default.yaml \
   --out "$OUT/cache"
 
-sed -e "s/^  stage: .*/  stage: il/" -e "s/^  epochs: .*/  epochs: $EPOCHS/" \
+sed -e "s/^  stage: .*/  stage: il/" -e "s/^  epochs: .*/  epochs: $EPOCHS/" -e "s/^  lr: .*/  lr: 1.0e-3/" \
   -e "s/^  max_steps: .*/  max_steps: 0/" -e "s/^  checkpoint_every: .*/  checkpoint_every: 200/" \
   configs/train/small.yaml > "$OUT/il.yaml"
 "$CARP" train --config "$OUT/il.yaml" --cache "$OUT/cache" --out "$OUT/run-il" --transition-steps 600
 
 # RL from the same frozen transition model (stage 1 is not repeated).
 TM="$OUT/run-il/transition/checkpoints/$(cat "$OUT/run-il/transition/checkpoints/latest")"
-# RL at lr 3e-4: at the small config's 1e-3, PPO's value loss spiked and the rollouts collapsed
-# for a hundred steps before recovering (measured on this data).
+# RL at the small config's lr 3e-4 (at 1e-3 PPO's value loss spiked and the rollouts collapsed
+# for a hundred steps before recovering, measured on this data); IL above at 1e-3.
 sed -e "s/^  stage: .*/  stage: rl/" -e "s/^  max_steps: .*/  max_steps: $RL_STEPS/" \
   -e "s/^  lr: .*/  lr: 3.0e-4/" \
   -e "s/^  checkpoint_every: .*/  checkpoint_every: 200/" configs/train/small.yaml > "$OUT/rl.yaml"

@@ -7,7 +7,7 @@ model:
 training:
   stage: rl
   batch_size: 16
-  lr: 1.0e-3
+  lr: 3.0e-4           # RL at 1e-3 collapsed for ~100 steps on generated data; IL trains well at 1e-3 too
   epochs: 4
   max_steps: 300
   checkpoint_every: 100
