@@ -329,7 +329,8 @@ pub fn build_with(opts: &BuildOptions, source: &dyn SampleSource) -> Result<Buil
     let cache_dir = opts.cache_dir.as_path();
     let (ibytes, iblake3) = hash_file(&opts.index)?;
     let index = SourceFile {
-        path: opts.index.to_string_lossy().into_owned(),
+        // Absolute, so the manifest names the index whatever the reader's working directory.
+        path: carp_ingest::index::absolute_path(&opts.index.to_string_lossy()),
         bytes: ibytes,
         blake3: iblake3,
     };

@@ -54,10 +54,11 @@ pub fn summarize(m: &Manifest) -> InspectReport {
         }
         *by_location.entry(s.location.clone()).or_insert(0) += s.rows;
     }
-    let mut failures_by_reason = BTreeMap::new();
-    for f in &m.failures {
-        *failures_by_reason.entry(f.reason.clone()).or_insert(0) += 1;
-    }
+    let failures_by_reason: BTreeMap<String, u64> =
+        crate::manifest::failures_by_reason(&m.failures)
+            .into_iter()
+            .map(|(k, g)| (k, g.count))
+            .collect();
     let shard_bytes: u64 = m.shards.iter().map(|s| s.bytes).sum();
     InspectReport {
         samples: m.samples,

@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 use carp_features::FeatureConfig;
 use serde::{Deserialize, Serialize};
 
+use carp_ingest::index::resolve_stored_path;
+
 use crate::error::{CacheError, Result};
 use crate::schema::{CODE_VERSION, SCHEMA_VERSION};
 use crate::shard::write_atomic;
@@ -250,6 +252,34 @@ pub struct Manifest {
     pub failures: Vec<Failure>,
 }
 
+/// The failures of one reason code, for summaries (`carp cache build`, `carp verify`).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize)]
+pub struct FailureGroup {
+    /// How many samples or logs failed for this reason.
+    pub count: u64,
+    /// Of those, how many were whole logs.
+    pub logs: u64,
+    /// The first failure's message (names file, table, row or field).
+    pub example: String,
+}
+
+/// Failures grouped by reason code, sorted by code.
+pub fn failures_by_reason(failures: &[Failure]) -> BTreeMap<String, FailureGroup> {
+    let mut out: BTreeMap<String, FailureGroup> = BTreeMap::new();
+    for f in failures {
+        let g = out.entry(f.reason.clone()).or_default();
+        if g.count == 0 {
+            g.example = match &f.token {
+                Some(t) => format!("log {} sample {t}: {}", f.log_name, f.message),
+                None => format!("log {}: {}", f.log_name, f.message),
+            };
+        }
+        g.count += 1;
+        g.logs += u64::from(f.token.is_none());
+    }
+    out
+}
+
 impl Manifest {
     /// Path of the manifest of `cache_dir`.
     pub fn path(cache_dir: &Path) -> PathBuf {
@@ -257,13 +287,21 @@ impl Manifest {
     }
 
     /// Reads and parses `cache_dir/manifest.json` (the only file read to open a cache).
+    /// Builds store source paths absolute; a relative one (hand-edited or older) is resolved
+    /// against `cache_dir`, the folder of the manifest, never against the current directory.
     pub fn read(cache_dir: &Path) -> Result<Self> {
         let path = Self::path(cache_dir);
         let bytes = std::fs::read(&path).map_err(|e| CacheError::io(&path, e))?;
-        serde_json::from_slice(&bytes).map_err(|e| CacheError::Manifest {
+        let mut m: Manifest = serde_json::from_slice(&bytes).map_err(|e| CacheError::Manifest {
             path: path.clone(),
             message: e.to_string(),
-        })
+        })?;
+        let base = std::path::absolute(cache_dir).unwrap_or_else(|_| cache_dir.to_path_buf());
+        m.identity.index.path = resolve_stored_path(&m.identity.index.path, &base);
+        for l in &mut m.logs {
+            l.db_path = resolve_stored_path(&l.db_path, &base);
+        }
+        Ok(m)
     }
 
     /// The canonical bytes of the manifest (pretty JSON + newline).

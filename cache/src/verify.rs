@@ -12,7 +12,9 @@ use carp_ingest::mappack::MapPack;
 use serde::Serialize;
 
 use crate::encode::{decode_batch, encode_samples};
-use crate::manifest::{MANIFEST_FILE, MAPS_DIR, Manifest, SHARDS_DIR};
+use crate::manifest::{
+    FailureGroup, MANIFEST_FILE, MAPS_DIR, Manifest, SHARDS_DIR, failures_by_reason,
+};
 use crate::rng::Rng;
 use crate::schema::{Layout, SCHEMA_VERSION, SCHEMA_VERSION_KEY, col};
 use crate::shard::{TMP_SUFFIX, blake3_hex, read_ipc};
@@ -25,6 +27,9 @@ pub struct VerifyOptions {
     pub deep: Option<usize>,
     /// Seed choosing the deep samples.
     pub seed: u64,
+    /// Failures (samples or logs recorded in the manifest as not cached) accepted before the
+    /// cache counts as failed; 0 = any failure is a problem.
+    pub allow_failures: u64,
 }
 
 /// Result of a verification.
@@ -36,6 +41,10 @@ pub struct VerifyReport {
     pub rows_checked: u64,
     /// Samples recomputed by the deep check.
     pub deep_checked: usize,
+    /// Samples the manifest says the cache holds.
+    pub samples: u64,
+    /// Failures recorded in the manifest, by reason code.
+    pub failures_by_reason: BTreeMap<String, FailureGroup>,
     /// One line per problem: `file: row R: column `C`: message`.
     pub problems: Vec<String>,
 }
@@ -80,6 +89,7 @@ pub fn verify_with(
     for p in m.version_problems() {
         rep.problems.push(format!("{MANIFEST_FILE}: {p}"));
     }
+    check_completeness(&m, opts.allow_failures, &mut rep);
     let layout = Layout::new(&m.identity.feature_config);
     check_manifest_sums(&m, &mut rep.problems);
     let packs = check_maps(cache_dir, &m, read_pack, &mut rep.problems);
@@ -194,6 +204,32 @@ pub fn verify_with(
         deep_check(&m, &layout, source, cache_dir, &stored, &mut rep);
     }
     rep
+}
+
+/// An empty cache, or one with more recorded failures than allowed, is not fit to train on:
+/// each is a problem, with the failures listed by reason code.
+fn check_completeness(m: &Manifest, allow_failures: u64, rep: &mut VerifyReport) {
+    rep.samples = m.samples;
+    rep.failures_by_reason = failures_by_reason(&m.failures);
+    if m.samples == 0 {
+        rep.problems.push(format!(
+            "{MANIFEST_FILE}: the cache holds 0 samples ({} logs, {} failures)",
+            m.logs.len(),
+            m.failures.len()
+        ));
+    }
+    let n = m.failures.len() as u64;
+    if n > allow_failures {
+        rep.problems.push(format!(
+            "{MANIFEST_FILE}: {n} failure(s) recorded, {allow_failures} allowed (--allow-failures)"
+        ));
+        for (code, g) in &rep.failures_by_reason {
+            rep.problems.push(format!(
+                "{MANIFEST_FILE}: failure `{code}` x{} ({} whole logs), e.g. {}",
+                g.count, g.logs, g.example
+            ));
+        }
+    }
 }
 
 fn schema_problem(b: &RecordBatch) -> Option<String> {

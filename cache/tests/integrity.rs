@@ -22,7 +22,11 @@ fn check(cache: &Path, src: &TestSource, deep: Option<usize>) -> VerifyReport {
     let np = small_config().points_per_element;
     verify_with(
         cache,
-        VerifyOptions { deep, seed: 7 },
+        VerifyOptions {
+            deep,
+            seed: 7,
+            ..Default::default()
+        },
         src,
         &read_test_pack(np),
     )

@@ -64,6 +64,7 @@ fn synthetic_logs_build_verify_and_load() {
         VerifyOptions {
             deep: Some(6),
             seed: 1,
+            ..Default::default()
         },
     );
     assert!(v.ok(), "{:#?}", v.problems);

@@ -31,15 +31,26 @@ fn rows() -> Vec<IndexRow> {
     ]
 }
 
+/// `rows()` as read back: the relative `b.db` was stored against the current directory.
+fn rows_absolute() -> Vec<IndexRow> {
+    let mut r = rows();
+    r[1].db_path = std::env::current_dir()
+        .unwrap()
+        .join("b.db")
+        .to_string_lossy()
+        .into_owned();
+    r
+}
+
 #[test]
 fn round_trip_and_atomic_replace() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("index.arrow");
     write_index(&rows(), &p).unwrap();
-    assert_eq!(read_index(&p).unwrap(), rows());
+    assert_eq!(read_index(&p).unwrap(), rows_absolute());
     // Overwrite with fewer rows; no temp file is left behind.
     write_index(&rows()[1..], &p).unwrap();
-    assert_eq!(read_index(&p).unwrap(), rows()[1..].to_vec());
+    assert_eq!(read_index(&p).unwrap(), rows_absolute()[1..].to_vec());
     let names: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap())
@@ -69,6 +80,49 @@ fn many_rows_span_batches_and_bytes_are_deterministic() {
     assert_eq!(back.len(), 70_000);
     assert_eq!(back[65_537], many[65_537]);
     assert_eq!(back, many);
+}
+
+#[test]
+fn a_relative_db_path_in_the_file_is_read_against_the_index_folder() {
+    use arrow_array::builder::{Int64Builder, ListBuilder};
+    let dir = tempfile::tempdir().unwrap();
+    let sub = dir.path().join("cache");
+    std::fs::create_dir_all(&sub).unwrap();
+    let p = sub.join("index.arrow");
+    // Written by hand (not by write_index, which stores absolute paths).
+    let schema = Arc::new(index_schema());
+    let text = |v: &str| -> arrow_array::ArrayRef { Arc::new(StringArray::from(vec![v, v])) };
+    let mut rb = ListBuilder::new(Int64Builder::new());
+    for _ in 0..2 {
+        rb.values().append_slice(&[1]);
+        rb.append(true);
+    }
+    let paths: arrow_array::ArrayRef =
+        Arc::new(StringArray::from(vec!["../logs/x.db", "/abs/y.db"]));
+    let batch = RecordBatch::try_new(
+        schema.clone(),
+        vec![
+            text("t"),
+            text("x"),
+            paths,
+            text("loc"),
+            text("unknown"),
+            Arc::new(Int64Array::from(vec![1, 2])),
+            text("s"),
+            Arc::new(rb.finish()),
+        ],
+    )
+    .unwrap();
+    let mut w = arrow_ipc::writer::FileWriter::try_new(std::fs::File::create(&p).unwrap(), &schema)
+        .unwrap();
+    w.write(&batch).unwrap();
+    w.finish().unwrap();
+    let back = read_index(&p).unwrap();
+    assert_eq!(
+        std::path::Path::new(&back[0].db_path),
+        sub.join("../logs/x.db")
+    );
+    assert_eq!(back[1].db_path, "/abs/y.db");
 }
 
 #[test]

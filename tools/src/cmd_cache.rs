@@ -1,12 +1,14 @@
 //! `carp cache build|merge`, `carp verify`, `carp inspect`, `carp render`, `carp bench`.
 
 use anyhow::{Context, Result, bail};
+use carp_cache::manifest::{FailureGroup, failures_by_reason};
 use carp_cache::{
-    BuildOptions, Dims, Loader, LoaderOptions, Partition, VerifyOptions, build_cache,
+    BuildOptions, Dims, Loader, LoaderOptions, Manifest, Partition, VerifyOptions, build_cache,
     inspect as inspect_cache, merge_caches, verify as verify_cache,
 };
 use clap::{Args, Subcommand};
-use std::path::PathBuf;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -54,6 +56,10 @@ pub struct BuildArgs {
     /// Replace an existing cache built with another config or code version.
     #[arg(long)]
     pub rebuild: bool,
+    /// Failed samples or logs accepted before the build exits non-zero (default 0: any
+    /// failure, or an empty cache, fails the command after everything good was written).
+    #[arg(long, default_value_t = 0)]
+    pub allow_failures: u64,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -129,14 +135,22 @@ fn build(b: BuildArgs) -> Result<()> {
         pb2.set_message(format!("{} samples", p.samples));
     }));
     let t0 = Instant::now();
-    let r = build_cache(&opts)?;
+    let r = build_cache(&opts).with_context(|| {
+        format!(
+            "building cache {} from index {}",
+            b.out.display(),
+            b.index.display()
+        )
+    })?;
     pb.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
+    let manifest = Manifest::read(&b.out)?;
+    let by_reason = failures_by_reason(&manifest.failures);
     if b.json {
         let v = serde_json::json!({
             "logs": r.logs, "logs_built": r.logs_built, "logs_resumed": r.logs_resumed,
             "samples": r.samples, "failures": r.failures, "shards": r.shards,
-            "shard_bytes": r.shard_bytes, "seconds": secs,
+            "shard_bytes": r.shard_bytes, "seconds": secs, "failures_by_reason": by_reason,
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
@@ -152,6 +166,50 @@ fn build(b: BuildArgs) -> Result<()> {
             secs
         );
         println!("  cache: {}", b.out.display());
+        print_failures(&by_reason);
+    }
+    if r.logs == 0 && opts.partition.count > 1 {
+        // A job array may have more parts than logs: an empty part is not an error.
+        println!(
+            "  partition {}/{} owns no logs",
+            opts.partition.index, opts.partition.count
+        );
+        return Ok(());
+    }
+    check_failures(r.samples, r.failures, b.allow_failures, &b.out)
+}
+
+/// One line per failure reason code: count, whole logs, and the first message.
+fn print_failures(by_reason: &BTreeMap<String, FailureGroup>) {
+    if by_reason.is_empty() {
+        return;
+    }
+    println!("  failures by reason:");
+    for (code, g) in by_reason {
+        println!(
+            "    {code}: {} ({} whole logs), e.g. {}",
+            g.count, g.logs, g.example
+        );
+    }
+}
+
+/// The exit status of a build or verify: an error when the cache is empty or holds more
+/// failures than allowed (what was written stays written).
+fn check_failures(samples: u64, failures: u64, allowed: u64, cache: &Path) -> Result<()> {
+    if samples == 0 {
+        bail!(
+            "{}: the cache holds 0 samples ({failures} failures; reasons above, all in {}/manifest.json)",
+            cache.display(),
+            cache.display()
+        );
+    }
+    if failures > allowed {
+        bail!(
+            "{}: {failures} sample(s)/log(s) failed, {allowed} allowed (--allow-failures N); \
+             the {samples} good samples are cached, reasons above and in {}/manifest.json",
+            cache.display(),
+            cache.display()
+        );
     }
     Ok(())
 }
@@ -167,6 +225,10 @@ pub struct VerifyArgs {
     /// Seed choosing the deep samples.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Failures recorded in the manifest that are accepted (default 0: a cache with any
+    /// failure, or with no samples, does not verify).
+    #[arg(long, default_value_t = 0)]
+    pub allow_failures: u64,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -179,6 +241,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
         VerifyOptions {
             deep: a.deep,
             seed: a.seed,
+            allow_failures: a.allow_failures,
         },
     );
     if a.json {

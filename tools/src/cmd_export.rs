@@ -119,7 +119,14 @@ fn export_mcap(a: McapArgs) -> Result<()> {
             ..LoaderOptions::default()
         },
     )?;
-    let index = carp_ingest::index::read_index(Path::new(&loader.manifest().identity.index.path))?;
+    let index_path = Path::new(&loader.manifest().identity.index.path);
+    let index = carp_ingest::index::read_index(index_path).with_context(|| {
+        format!(
+            "reading the scenario index {} named by {}/manifest.json (identity.index.path)",
+            index_path.display(),
+            cache.display()
+        )
+    })?;
     let row = index.iter().find(|r| r.token == token).with_context(|| {
         format!(
             "{}: no sample {token} in the cache's index",
@@ -135,7 +142,13 @@ fn export_mcap(a: McapArgs) -> Result<()> {
         }
     }
     let (batch, i) = found.with_context(|| format!("{}: no sample {token}", cache.display()))?;
-    let log = read_any(Path::new(&row.db_path))?;
+    let log = read_any(Path::new(&row.db_path)).with_context(|| {
+        format!(
+            "reading log {} (db_path of sample {token} in the index {})",
+            row.db_path,
+            index_path.display()
+        )
+    })?;
     let range = frame_range(&log, Some(token), a.before, a.after)?;
     let map = load_map(a.maps.as_deref(), &log.meta.map_name)?;
     let anchor = log

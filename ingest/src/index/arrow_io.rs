@@ -1,4 +1,9 @@
 //! The index as an Arrow IPC file (zstd), written atomically: temp file, fsync, rename.
+//!
+//! Log paths (`db_path`) are stored absolute, so an index (and every cache built from it) works
+//! from any working directory. A relative path found in an index file (written by hand, or by an
+//! older carp) is taken relative to the folder of that index file, never to the current
+//! directory.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -73,8 +78,35 @@ fn to_batch(schema: &Arc<Schema>, rows: &[IndexRow]) -> std::result::Result<Reco
     RecordBatch::try_new(schema.clone(), columns).map_err(|e| e.to_string())
 }
 
-/// Writes the index to `path` atomically (a reader never sees a partial file).
+/// `p` made absolute against the current directory (lexically: symlinks are kept, the file
+/// need not exist). Returns `p` unchanged when the current directory cannot be read.
+pub fn absolute_path(p: &str) -> String {
+    std::path::absolute(p)
+        .map(|a| a.to_string_lossy().into_owned())
+        .unwrap_or_else(|_| p.to_string())
+}
+
+/// `p` as stored in a file inside `base_dir`: absolute paths unchanged, relative ones joined
+/// onto `base_dir` (the folder of the file that stores them).
+pub fn resolve_stored_path(p: &str, base_dir: &Path) -> String {
+    if Path::new(p).is_absolute() || p.is_empty() {
+        p.to_string()
+    } else {
+        base_dir.join(p).to_string_lossy().into_owned()
+    }
+}
+
+/// Writes the index to `path` atomically (a reader never sees a partial file). Relative
+/// `db_path`s are made absolute against the current directory first.
 pub fn write_index(rows: &[IndexRow], path: &Path) -> Result<()> {
+    let rows: Vec<IndexRow> = rows
+        .iter()
+        .map(|r| IndexRow {
+            db_path: absolute_path(&r.db_path),
+            ..r.clone()
+        })
+        .collect();
+    let rows = rows.as_slice();
     let err = arrow_err(path);
     let io = |e: std::io::Error| IngestError::Io {
         path: path.to_path_buf(),
@@ -130,8 +162,13 @@ fn column<'a, T: 'static>(batch: &'a RecordBatch, name: &str, path: &Path) -> Re
         })
 }
 
-/// Reads an index file written by [`write_index`].
+/// Reads an index file written by [`write_index`]; relative `db_path`s are resolved against
+/// the index file's folder.
 pub fn read_index(path: &Path) -> Result<Vec<IndexRow>> {
+    let base_dir = std::path::absolute(path)
+        .ok()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
+        .unwrap_or_default();
     let err = arrow_err(path);
     let file = File::open(path).map_err(|e| IngestError::Io {
         path: path.to_path_buf(),
@@ -158,7 +195,7 @@ pub fn read_index(path: &Path) -> Result<Vec<IndexRow>> {
             rows.push(IndexRow {
                 token: token.value(i).to_string(),
                 log_name: log_name.value(i).to_string(),
-                db_path: db_path.value(i).to_string(),
+                db_path: resolve_stored_path(db_path.value(i), &base_dir),
                 location: location.value(i).to_string(),
                 scenario_type: scenario_type.value(i).to_string(),
                 timestamp_us: ts.value(i),

@@ -6,7 +6,7 @@ pub mod builder;
 pub mod discover;
 pub mod filter;
 
-pub use arrow_io::{index_schema, read_index, write_index};
+pub use arrow_io::{absolute_path, index_schema, read_index, resolve_stored_path, write_index};
 pub use builder::{IndexReport, SkippedLog, build_index, candidates};
 pub use discover::{find_log_dbs, find_log_files};
 pub use filter::{ScenarioFilter, TotalLimit, UNKNOWN_TYPE};
