@@ -51,3 +51,7 @@ ablation:
   mode_type: lon_lat   # lon | lon_lat
   autoregression: consistent  # consistent | vanilla
   horizon: 8
+  # Rule-augmented selector at inference (PDM-Closed's terms beside progress and comfort);
+  # the paper names safety, progress and comfort only. Off = the (5 progress + 2 comfort)/7 score.
+  rule_ttc: true
+  rule_speed_limit: true

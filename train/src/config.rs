@@ -214,6 +214,10 @@ pub struct AblationConfig {
     pub autoregression: Autoregression,
     /// Rollout horizon in training-grid steps (<= T).
     pub horizon: usize,
+    /// Rule-augmented selector (inference only): score time to collision (PDM weight 5).
+    pub rule_ttc: bool,
+    /// Rule-augmented selector (inference only): score speed-limit compliance (PDM weight 4).
+    pub rule_speed_limit: bool,
 }
 
 impl Default for AblationConfig {
@@ -233,6 +237,8 @@ impl Default for AblationConfig {
             mode_type: ModeType::LonLat,
             autoregression: Autoregression::Consistent,
             horizon: 8,
+            rule_ttc: true,
+            rule_speed_limit: true,
         }
     }
 }

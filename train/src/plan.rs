@@ -79,7 +79,11 @@ pub fn plan(
                 (d.n, d.h1, d.t),
                 cfg.features.future_step_s as f32,
                 drivable,
-                RuleWeights::default(),
+                RuleWeights {
+                    ttc: cfg.ablation.rule_ttc,
+                    speed_limit: cfg.ablation.rule_speed_limit,
+                    ..RuleWeights::default()
+                },
             )
         })
         .collect();
