@@ -12,10 +12,14 @@ use carp_cache::{Batch, Dims, LoaderOptions};
 use carp_train::TrainConfig;
 use carp_train::config::ModeType;
 use carp_train::device::{DeviceChoice, select};
+use carp_train::diagnostics::{
+    AgentErrors, SelectorStats, add_agent_errors, constant_velocity_agents,
+};
 use carp_train::geometry::{OrientedBox, Pose};
 use carp_train::model::Planner;
 use carp_train::plan::plan;
 use carp_train::rewards::{agent_boxes, ego_box, ego_size};
+use carp_train::rule_selector::{self, RuleWeights};
 use clap::Args;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -86,6 +90,21 @@ pub struct OpenLoopReport {
     pub lateral_consistency: f64,
     /// Share of candidates ending in their own longitudinal interval.
     pub longitudinal_consistency: f64,
+    /// ADE/FDE of the selection made with the other setting of the rule selector's TTC and
+    /// speed-limit terms (off when the run's config has them on, and vice versa), m.
+    pub selected_other_rules: [f64; 2],
+    /// Transition model: agent ADE, FDE, and errors at 1, 3 and 8 s (NaN past the horizon), m.
+    pub transition_agents: [f64; 5],
+    /// The same for constant-velocity agents (the transition model's baseline).
+    pub cv_agents: [f64; 5],
+    /// Agents scored by the two lines above.
+    pub agents_scored: usize,
+    /// Mode selector top-5 accuracy (top-1 is `selector_accuracy`).
+    pub selector_top5: f64,
+    /// Accuracy of always choosing the most frequent positive mode of the evaluated samples.
+    pub selector_majority_baseline: f64,
+    /// Expected calibration error of the selector's top-1 probability (10 bins).
+    pub selector_ece: f64,
 }
 
 /// Runs `carp eval open-loop`.
@@ -174,6 +193,34 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
             "  mode consistency: lateral {:.3}, longitudinal {:.3}",
             r.lateral_consistency, r.longitudinal_consistency
         );
+        let rules = if cfg.ablation.rule_ttc || cfg.ablation.rule_speed_limit {
+            "without"
+        } else {
+            "with"
+        };
+        println!(
+            "  selected {rules} TTC/speed-limit terms  ADE {:.3} m  FDE {:.3} m",
+            r.selected_other_rules[0], r.selected_other_rules[1]
+        );
+        let row = |v: &[f64; 5]| {
+            format!(
+                "ADE {:.3}  FDE {:.3}  @1s {:.3}  @3s {:.3}  @8s {:.3}",
+                v[0], v[1], v[2], v[3], v[4]
+            )
+        };
+        println!(
+            "  transition model agents ({} agents): {}",
+            r.agents_scored,
+            row(&r.transition_agents)
+        );
+        println!(
+            "  const. vel. agents (baseline):       {}",
+            row(&r.cv_agents)
+        );
+        println!(
+            "  selector top-1 {:.3}  top-5 {:.3}  most-frequent-mode baseline {:.3}  ECE {:.3}",
+            r.selector_accuracy, r.selector_top5, r.selector_majority_baseline, r.selector_ece
+        );
     }
     Ok(())
 }
@@ -199,6 +246,11 @@ struct Acc {
     lat_ok: usize,
     lon_ok: usize,
     cands: usize,
+    other_ade: f64,
+    other_fde: f64,
+    agents_model: Option<AgentErrors>,
+    agents_cv: Option<AgentErrors>,
+    selector: SelectorStats,
 }
 
 /// (ADE, FDE) of `traj` ([steps, 3]) against the valid ground-truth steps.
@@ -232,6 +284,24 @@ impl Acc {
         let steps = out.steps;
         let k = out.num_modes;
         let dt = cfg.features.future_step_s as f32;
+        let dims = (d.n, d.h1, d.t);
+        // Transition model vs constant-velocity agents at 1, 3 and 8 s.
+        let at: Vec<usize> = [1.0f32, 3.0, 8.0]
+            .iter()
+            .map(|s| ((s / dt).round() as usize).max(1) - 1)
+            .collect();
+        let model = self
+            .agents_model
+            .get_or_insert_with(|| AgentErrors::new(&at));
+        add_agent_errors(model, batch, &out.agents, dims);
+        let cv_agents = constant_velocity_agents(batch, dims, dt);
+        let cva = self.agents_cv.get_or_insert_with(|| AgentErrors::new(&at));
+        add_agent_errors(cva, batch, &cv_agents, dims);
+        let other = RuleWeights {
+            ttc: !(cfg.ablation.rule_ttc || cfg.ablation.rule_speed_limit),
+            speed_limit: !(cfg.ablation.rule_ttc || cfg.ablation.rule_speed_limit),
+            ..RuleWeights::default()
+        };
         for b in 0..batch.size {
             let sel = &out.selections[b];
             let Some((ade, fde)) = errors(&sel.trajectory, batch, b, d, steps) else {
@@ -265,8 +335,24 @@ impl Acc {
             } else {
                 batch.mode_lon[b]
             };
+            let alt = rule_selector::select(
+                batch,
+                b,
+                &out.candidates[b * k * steps * 3..(b + 1) * k * steps * 3],
+                steps,
+                probs,
+                &out.agents,
+                dims,
+                dt,
+                drivable,
+                other,
+            );
+            let (oa, of) = errors(&alt.trajectory, batch, b, d, steps).unwrap_or((ade, fde));
+            self.other_ade += oa;
+            self.other_fde += of;
             if positive >= 0 && (positive as usize) < k {
                 let p = positive as usize;
+                self.selector.add(probs, p);
                 if let Some((a, _)) = errors(cand(p), batch, b, d, steps) {
                     self.pos_ade += a;
                     self.pos_n += 1;
@@ -360,8 +446,25 @@ impl Acc {
             expert_collision_logged: self.expert_logged as f64 / n,
             lateral_consistency: self.lat_ok as f64 / self.cands.max(1) as f64,
             longitudinal_consistency: self.lon_ok as f64 / self.cands.max(1) as f64,
+            selected_other_rules: [self.other_ade / n, self.other_fde / n],
+            transition_agents: agent_row(self.agents_model.as_ref()),
+            cv_agents: agent_row(self.agents_cv.as_ref()),
+            agents_scored: self.agents_model.as_ref().map_or(0, |a| a.agents),
+            selector_top5: self.selector.top5_accuracy(),
+            selector_majority_baseline: self.selector.majority_accuracy(),
+            selector_ece: self.selector.ece(),
         }
     }
+}
+
+/// ADE, FDE and the errors at 1/3/8 s of an agent-error accumulator (NaN when absent).
+fn agent_row(a: Option<&AgentErrors>) -> [f64; 5] {
+    let Some(a) = a else {
+        return [f64::NAN; 5];
+    };
+    let at = a.at_means();
+    let g = |i: usize| at.get(i).copied().unwrap_or(f64::NAN);
+    [a.ade(), a.fde(), g(0), g(1), g(2)]
 }
 
 /// Whether sample `b`'s expert future overlaps (predicted agents, logged agent futures).

@@ -5,6 +5,7 @@
 pub mod checkpoint;
 pub mod config;
 pub mod device;
+pub mod diagnostics;
 pub mod dist;
 pub mod error;
 pub mod eval;
