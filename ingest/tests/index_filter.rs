@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use carp_ingest::IngestError;
-use carp_ingest::index::{IndexRow, ScenarioFilter, TotalLimit};
+use carp_ingest::index::{Candidate, IndexRow, ScenarioFilter, TotalLimit};
 
 /// A row of `ty` at `t_ms` milliseconds in log `log`, token `tok`.
 fn row(log: &str, tok: &str, ty: &str, t_ms: i64) -> IndexRow {
@@ -21,6 +21,12 @@ fn tokens(rows: &[IndexRow]) -> Vec<&str> {
     rows.iter().map(|r| r.token.as_str()).collect()
 }
 
+/// Runs the post-selection steps on plain rows.
+fn run(f: &ScenarioFilter, rows: Vec<IndexRow>) -> Vec<IndexRow> {
+    f.apply(rows.into_iter().map(Candidate::from).collect())
+        .rows
+}
+
 #[test]
 fn num_scenarios_per_type_equal_step() {
     // 7 rows of A: step = 7 // 3 = 2 → indices 0, 2, 4, 6 → first 3 → a0, a2, a4. B (1 row) stays.
@@ -32,7 +38,7 @@ fn num_scenarios_per_type_equal_step() {
         num_scenarios_per_type: Some(3),
         ..Default::default()
     };
-    assert_eq!(tokens(&f.apply(rows)), ["a0", "b0", "a2", "a4"]);
+    assert_eq!(tokens(&run(&f, rows)), ["a0", "b0", "a2", "a4"]);
 }
 
 fn mixed() -> Vec<IndexRow> {
@@ -55,7 +61,7 @@ fn limit_total_count_removes_unknown_first() {
         ..Default::default()
     };
     assert_eq!(
-        tokens(&f.apply(mixed())),
+        tokens(&run(&f, mixed())),
         ["u0", "u2", "u4", "t9", "t1", "t5", "t3"]
     );
     // keep 3: all unknowns go, then the 4 known sorted by token (t1 t3 t5 t9), step 1 → first 3.
@@ -63,13 +69,13 @@ fn limit_total_count_removes_unknown_first() {
         limit_total_scenarios: Some(TotalLimit::Count(3)),
         ..Default::default()
     };
-    assert_eq!(tokens(&f.apply(mixed())), ["t1", "t5", "t3"]);
+    assert_eq!(tokens(&run(&f, mixed())), ["t1", "t5", "t3"]);
     // A count at or above the total keeps everything.
     let f = ScenarioFilter {
         limit_total_scenarios: Some(TotalLimit::Count(10)),
         ..Default::default()
     };
-    assert_eq!(f.apply(mixed()).len(), 10);
+    assert_eq!(run(&f, mixed()).len(), 10);
 }
 
 #[test]
@@ -79,7 +85,7 @@ fn limit_total_fraction_rounds_up() {
         limit_total_scenarios: Some(TotalLimit::Fraction(0.25)),
         ..Default::default()
     };
-    assert_eq!(tokens(&f.apply(mixed())), ["t1", "t5", "t3"]);
+    assert_eq!(tokens(&run(&f, mixed())), ["t1", "t5", "t3"]);
 }
 
 #[test]
@@ -97,7 +103,7 @@ fn timestamp_threshold_per_type() {
         timestamp_threshold_s: Some(1.0),
         ..Default::default()
     };
-    assert_eq!(tokens(&f.apply(rows)), ["a0", "b0", "a2", "a4"]);
+    assert_eq!(tokens(&run(&f, rows)), ["a0", "b0", "a2", "a4"]);
 }
 
 #[test]
@@ -115,7 +121,7 @@ fn filters_run_in_devkit_order() {
         timestamp_threshold_s: Some(1.0),
         ..Default::default()
     };
-    assert_eq!(tokens(&f.apply(rows)), ["a0"]);
+    assert_eq!(tokens(&run(&f, rows)), ["a0"]);
 }
 
 #[test]
@@ -126,7 +132,7 @@ fn output_is_sorted_by_log_then_time() {
         row("a", "z", "B", 1),
     ];
     assert_eq!(
-        tokens(&ScenarioFilter::default().apply(rows)),
+        tokens(&run(&ScenarioFilter::default(), rows)),
         ["z", "y", "x"]
     );
 }
@@ -155,6 +161,7 @@ remove_invalid_goals: true
             limit_total_scenarios: Some(TotalLimit::Fraction(0.1)),
             timestamp_threshold_s: Some(15.0),
             remove_invalid_goals: true,
+            ..Default::default()
         }
     );
     let f = ScenarioFilter::from_yaml_str("limit_total_scenarios: 1000\n", Path::new("f.yaml"))
@@ -206,4 +213,61 @@ fn yaml_file_is_read_and_missing_file_is_io() {
     );
     let e = ScenarioFilter::from_yaml_file(&dir.path().join("none.yaml")).unwrap_err();
     assert_eq!(e.reason_code(), "io");
+}
+
+#[test]
+fn shuffle_samples_are_seeded_and_sized() {
+    // 20 rows of A; 5 per type with shuffle: 5 distinct rows of A, the same on every run.
+    let rows: Vec<_> = (0..20)
+        .map(|i| row("l", &format!("a{i:02}"), "A", i * 100))
+        .collect();
+    let f = ScenarioFilter {
+        num_scenarios_per_type: Some(5),
+        shuffle: true,
+        ..Default::default()
+    };
+    let a = run(&f, rows.clone());
+    let b = run(&f, rows.clone());
+    assert_eq!(a, b);
+    assert_eq!(a.len(), 5);
+    let distinct: std::collections::HashSet<_> = a.iter().map(|r| r.token.clone()).collect();
+    assert_eq!(distinct.len(), 5);
+    // With n ≥ len the devkit does not sample: equal step keeps everything.
+    let f = ScenarioFilter {
+        num_scenarios_per_type: Some(50),
+        shuffle: true,
+        ..Default::default()
+    };
+    assert_eq!(run(&f, rows.clone()).len(), 20);
+    // limit_total with shuffle: exactly the count.
+    let f = ScenarioFilter {
+        limit_total_scenarios: Some(TotalLimit::Count(7)),
+        shuffle: true,
+        ..Default::default()
+    };
+    assert_eq!(run(&f, rows).len(), 7);
+}
+
+#[test]
+fn apply_reports_the_count_after_each_step() {
+    // 7 rows of A, per type 3 → 3 (a0, a2, a4 at 0, 0.2, 0.4 s); 0.3 s threshold → a0, a4.
+    let rows: Vec<_> = (0..7)
+        .map(|i| row("l", &format!("a{i}"), "A", i * 100))
+        .collect();
+    let f = ScenarioFilter {
+        num_scenarios_per_type: Some(3),
+        timestamp_threshold_s: Some(0.3),
+        ..Default::default()
+    };
+    let out = f.apply(rows.into_iter().map(Candidate::from).collect());
+    assert_eq!(tokens(&out.rows), ["a0", "a4"]);
+    let steps: Vec<(&str, usize)> = out
+        .steps
+        .iter()
+        .map(|s| (s.name.as_str(), s.kept))
+        .collect();
+    assert_eq!(
+        steps,
+        [("num_scenarios_per_type", 3), ("timestamp_threshold_s", 2)]
+    );
 }

@@ -2,7 +2,10 @@
 
 use anyhow::{Context, Result, bail};
 use carp_features::FeatureConfig;
-use carp_ingest::index::{ScenarioFilter, build_index, find_log_files, write_index};
+use carp_ingest::index::{
+    LogSplitter, ScenarioFilter, ScenarioMapping, StageCounts, build_index, find_log_files,
+    write_index,
+};
 use carp_ingest::map::{read_map, resolve_map};
 use carp_ingest::mappack::{MapPack, write_pack};
 use clap::Args;
@@ -23,10 +26,19 @@ pub struct IngestArgs {
     /// Cache folder: gets `index.arrow` and `maps/<location>.arrow`.
     #[arg(long)]
     pub out: PathBuf,
-    /// Scenario filter YAML (scenario_types, num_scenarios_per_type, limit_total_scenarios,
-    /// timestamp_threshold_s, log_names, map_names, remove_invalid_goals).
+    /// Scenario filter YAML in the devkit's format (every key of its ScenarioFilter; Hydra's
+    /// `_target_` / `_convert_` are ignored).
     #[arg(long)]
     pub filter: Option<PathBuf>,
+    /// Devkit splitter YAML (`log_splits: {train, val, test}`) resolving the filter's
+    /// `${splitter.log_splits.<split>}` interpolations.
+    #[arg(long)]
+    pub splitter: Option<PathBuf>,
+    /// Devkit scenario-mapping YAML (per-type window duration / offset / subsample ratio) for
+    /// the window-based filters (ego displacement / speed, token set); default: the devkit
+    /// builder's own default (20 s from the anchor, every lidar_pc).
+    #[arg(long)]
+    pub scenario_mapping: Option<PathBuf>,
     /// Feature config YAML (its `sample_spacing`, `points_per_element` and `raster_cell_m` apply here).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -72,15 +84,36 @@ pub fn load_feature_config(path: Option<&Path>) -> Result<FeatureConfig> {
     Ok(cfg)
 }
 
+/// Reads a devkit-format scenario filter (none = keep everything), resolving
+/// `${splitter.log_splits.<split>}` from the splitter file when one is given.
+pub fn load_filter(filter: Option<&Path>, splitter: Option<&Path>) -> Result<ScenarioFilter> {
+    let splitter = splitter
+        .map(|p| LogSplitter::from_yaml_file(p).with_context(|| "reading --splitter"))
+        .transpose()?;
+    match filter {
+        Some(p) => Ok(ScenarioFilter::from_yaml_file_with(p, splitter.as_ref())
+            .with_context(|| "reading --filter")?),
+        None => {
+            if splitter.is_some() {
+                bail!(
+                    "--splitter is only used with --filter (it resolves the filter's interpolations)"
+                );
+            }
+            Ok(ScenarioFilter::default())
+        }
+    }
+}
+
 /// Runs `carp ingest`.
 pub fn run(a: IngestArgs) -> Result<()> {
     set_threads(a.threads)?;
     let cfg = load_feature_config(a.config.as_deref())?;
     let spacing = a.spacing.unwrap_or(cfg.sample_spacing);
-    let filter = match &a.filter {
-        Some(p) => ScenarioFilter::from_yaml_file(p)?,
-        None => ScenarioFilter::default(),
-    };
+    let mut filter = load_filter(a.filter.as_deref(), a.splitter.as_deref())?;
+    if let Some(p) = &a.scenario_mapping {
+        filter.scenario_mapping =
+            Some(ScenarioMapping::from_yaml_file(p).with_context(|| "reading --scenario-mapping")?);
+    }
     let t0 = Instant::now();
     let dbs = find_log_files(&a.data)?;
     if dbs.is_empty() {
@@ -130,6 +163,7 @@ pub fn run(a: IngestArgs) -> Result<()> {
             "skipped": report.skipped.iter().map(|s| serde_json::json!({
                 "path": s.path, "reason": s.reason_code, "message": s.message})).collect::<Vec<_>>(),
             "map_errors": map_errors,
+            "stages": stages_json(&report.counts, spacing),
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
@@ -142,6 +176,7 @@ pub fn run(a: IngestArgs) -> Result<()> {
             rows_per_s,
             index_secs
         );
+        print_stages(&report.counts, spacing);
         for (loc, n) in &pack_summary {
             println!("  map pack {loc}: {n} elements");
         }
@@ -163,6 +198,41 @@ pub fn run(a: IngestArgs) -> Result<()> {
         bail!("{} map pack(s) failed", map_errors.len());
     }
     Ok(())
+}
+
+/// The per-stage counts as JSON: candidates, spacing, then each filter step.
+fn stages_json(c: &StageCounts, spacing: u32) -> serde_json::Value {
+    serde_json::json!({
+        "candidates": c.candidates,
+        "sample_spacing": spacing.max(1),
+        "after_spacing": c.after_spacing,
+        "window_errors": c.window_errors,
+        "steps": c.steps.iter().map(|s| serde_json::json!({"step": s.name, "kept": s.kept}))
+            .collect::<Vec<_>>(),
+    })
+}
+
+/// Prints what each stage kept: devkit candidates, spacing, each filter step.
+fn print_stages(c: &StageCounts, spacing: u32) {
+    println!(
+        "  {} candidates (devkit scenario builder selection)",
+        c.candidates
+    );
+    println!(
+        "  {} kept by sample_spacing {} (1 in {} lidar_pcs)",
+        c.after_spacing,
+        spacing.max(1),
+        spacing.max(1)
+    );
+    if c.window_errors > 0 {
+        println!(
+            "  {} dropped: scenario window too short for the ego / token-set filters",
+            c.window_errors
+        );
+    }
+    for s in &c.steps {
+        println!("  {} kept by {}", s.kept, s.name);
+    }
 }
 
 fn blake3_hex(bytes: &[u8]) -> String {

@@ -5,11 +5,16 @@ pub mod arrow_io;
 pub mod builder;
 pub mod discover;
 pub mod filter;
+pub mod window;
 
 pub use arrow_io::{index_schema, read_index, write_index};
-pub use builder::{IndexReport, SkippedLog, build_index, candidates};
+pub use builder::{IndexReport, SkippedLog, StageCounts, build_index, candidates};
 pub use discover::{find_log_dbs, find_log_files};
-pub use filter::{ScenarioFilter, TotalLimit, UNKNOWN_TYPE};
+pub use filter::{
+    Candidate, FilterOutcome, FilterStep, LogSplitter, SHUFFLE_SEED, ScenarioFilter, TotalLimit,
+    UNKNOWN_TYPE,
+};
+pub use window::{ExtractionInfo, ScenarioMapping, WindowStats};
 
 /// One sample of the index.
 #[derive(Debug, Clone, PartialEq, Default)]
