@@ -3,7 +3,7 @@
 
 For each devkit-format scenario-filter YAML given, runs `NuPlanScenarioBuilder.get_scenarios`
 (sequential worker) on the logs under --data and writes `<filter stem>.json` to --out with the
-count and the (token, log, type) of every scenario, sorted by token. Hydra keys `_target_` /
+count and the [token, log name, type] of every scenario, sorted by token. Hydra keys `_target_` /
 `_convert_` are dropped, `${splitter.log_splits.<split>}` is resolved from --splitter, and a
 relative `token_set_path` is taken relative to the filter file (as carp does).
 
@@ -78,6 +78,17 @@ def load_filter(path: Path, splitter: dict):
     return ScenarioFilter(**kwargs)
 
 
+def write_doc(fh, filter_name: str, mapping_name, rows: list) -> None:
+    """The fixture JSON: count, filter and mapping file names, [token, log, type] per line."""
+    fh.write("{\n")
+    fh.write(f' "filter": {json.dumps(filter_name)},\n')
+    fh.write(f' "scenario_mapping": {json.dumps(mapping_name)},\n')
+    fh.write(f' "count": {len(rows)},\n')
+    fh.write(' "scenarios": [\n')
+    fh.write(",\n".join("  " + json.dumps(r) for r in rows))
+    fh.write("\n ]\n}\n")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, required=True, help="folder of log .db files")
@@ -119,21 +130,11 @@ def main() -> int:
     for fpath in a.filters:
         scenario_filter = load_filter(fpath, splitter)
         scenarios = builder.get_scenarios(scenario_filter, Sequential())
-        rows = sorted(
-            ({"token": s.token, "log_name": s.log_name, "scenario_type": s.scenario_type} for s in scenarios),
-            key=lambda r: r["token"],
-        )
-        doc = {
-            "filter": fpath.name,
-            "scenario_mapping": a.scenario_mapping.name if a.scenario_mapping else None,
-            "count": len(rows),
-            "scenarios": rows,
-        }
+        rows = sorted([s.token, s.log_name, s.scenario_type] for s in scenarios)
         out = a.out / f"{fpath.stem}{a.suffix}.json"
         tmp = out.with_suffix(".json.tmp")
         with open(tmp, "w") as fh:
-            json.dump(doc, fh, indent=1, sort_keys=True)
-            fh.write("\n")
+            write_doc(fh, fpath.name, a.scenario_mapping.name if a.scenario_mapping else None, rows)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, out)
