@@ -25,8 +25,18 @@ fn fixture_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/devkit/scenario_filter")
 }
 
-/// (token, log name, type) triples of one devkit result file, and its filter / mapping names.
-fn expected(path: &Path) -> (String, Option<String>, u64, Vec<(String, String, String)>) {
+/// (token, log name, scenario type) of one scenario.
+type Scenario = (String, String, String);
+
+/// One devkit result file: filter file name, mapping file name, count, scenarios.
+struct Expected {
+    filter: String,
+    mapping: Option<String>,
+    count: u64,
+    scenarios: Vec<Scenario>,
+}
+
+fn expected(path: &Path) -> Expected {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let rows = v["scenarios"]
@@ -38,12 +48,12 @@ fn expected(path: &Path) -> (String, Option<String>, u64, Vec<(String, String, S
             (s(0), s(1), s(2))
         })
         .collect();
-    (
-        v["filter"].as_str().unwrap().to_string(),
-        v["scenario_mapping"].as_str().map(str::to_string),
-        v["count"].as_u64().unwrap(),
-        rows,
-    )
+    Expected {
+        filter: v["filter"].as_str().unwrap().to_string(),
+        mapping: v["scenario_mapping"].as_str().map(str::to_string),
+        count: v["count"].as_u64().unwrap(),
+        scenarios: rows,
+    }
 }
 
 #[test]
@@ -58,10 +68,19 @@ fn index_matches_the_devkit_scenario_builder() {
         .filter(|p| p.extension().is_some_and(|e| e == "json"))
         .collect();
     files.sort();
-    assert!(files.len() >= 10, "fixture files missing under {}", fx.display());
+    assert!(
+        files.len() >= 10,
+        "fixture files missing under {}",
+        fx.display()
+    );
     let mut mismatches = Vec::new();
     for file in &files {
-        let (filter_name, mapping, count, want) = expected(file);
+        let Expected {
+            filter: filter_name,
+            mapping,
+            count,
+            scenarios: want,
+        } = expected(file);
         let mut filter = ScenarioFilter::from_yaml_file(&fx.join("filters").join(&filter_name))
             .unwrap_or_else(|e| panic!("{e}"));
         if let Some(m) = &mapping {
@@ -69,7 +88,7 @@ fn index_matches_the_devkit_scenario_builder() {
         }
         let r = build_index(&dbs, &filter, 1);
         assert!(r.skipped.is_empty(), "{:?}", r.skipped);
-        let mut got: Vec<(String, String, String)> = r
+        let mut got: Vec<Scenario> = r
             .rows
             .iter()
             .map(|x| (x.token.clone(), x.log_name.clone(), x.scenario_type.clone()))

@@ -1,0 +1,148 @@
+//! `carp ingest` with a devkit-format filter: Hydra keys ignored, `--splitter` resolving
+//! `${splitter.log_splits.val}`, the per-stage counts (candidates, spacing, each filter step),
+//! and clear failures (missing splitter, unknown key) with a non-zero exit.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn carp(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_carp"))
+        .args(args)
+        .output()
+        .expect("spawn carp")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = carp(args);
+    assert!(
+        out.status.success(),
+        "carp {args:?} failed:\nstdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn ingest_takes_devkit_filter_with_splitter_and_reports_each_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    let synth = dir.path().join("synth");
+    ok(&[
+        "synth",
+        "--out",
+        s(&synth),
+        "--logs",
+        "1",
+        "--minutes",
+        "2",
+        "--seed",
+        "5",
+    ]);
+    let data = synth.join("data");
+    let maps = synth.join("maps");
+    let log = std::fs::read_dir(&data)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "db"))
+        .unwrap();
+    let log_name = log.file_stem().unwrap().to_str().unwrap().to_string();
+
+    // Reference: no filter, spacing 10 → the per-type counts the filter step will cap.
+    let plain = dir.path().join("plain");
+    let v: serde_json::Value = serde_json::from_str(&ok(&[
+        "ingest",
+        "--data",
+        s(&data),
+        "--maps",
+        s(&maps),
+        "--out",
+        s(&plain),
+        "--spacing",
+        "10",
+        "--json",
+    ]))
+    .unwrap();
+    let rows = carp_ingest::index::read_index(&plain.join("index.arrow")).unwrap();
+    let mut per_type: BTreeMap<String, usize> = BTreeMap::new();
+    for r in &rows {
+        *per_type.entry(r.scenario_type.clone()).or_default() += 1;
+    }
+    // 2 min at 20 Hz in 20 s scenes = 6 scenes; scenes 2 and 3 are candidates (800 rows), of
+    // which every 10th row of the log (80) is on the spacing grid.
+    assert_eq!(v["stages"]["candidates"], 800);
+    assert_eq!(v["stages"]["after_spacing"], 80);
+    assert_eq!(rows.len(), 80);
+
+    let splitter = dir.path().join("splitter.yaml");
+    std::fs::write(
+        &splitter,
+        format!(
+            "_target_: nuplan.planning.training.data_loader.log_splitter.LogSplitter\n\
+             _convert_: 'all'\nlog_splits:\n  train: [some-other-log]\n  val:\n    - {log_name}\n  \
+             test: []\n"
+        ),
+    )
+    .unwrap();
+    let filter = dir.path().join("val.yaml");
+    std::fs::write(
+        &filter,
+        "_target_: nuplan.planning.scenario_builder.scenario_filter.ScenarioFilter\n\
+         _convert_: 'all'\nscenario_types: null\nlog_names: ${splitter.log_splits.val}\n\
+         num_scenarios_per_type: 2\nexpand_scenarios: false\nremove_invalid_goals: false\n\
+         shuffle: false\n",
+    )
+    .unwrap();
+    let out = dir.path().join("val");
+    let args = [
+        "ingest",
+        "--data",
+        s(&data),
+        "--maps",
+        s(&maps),
+        "--out",
+        s(&out),
+        "--spacing",
+        "10",
+        "--filter",
+        s(&filter),
+        "--splitter",
+        s(&splitter),
+    ];
+    let text = ok(&args);
+    let capped: usize = per_type.values().map(|&n| n.min(2)).sum();
+    assert!(text.contains("800 candidates"), "{text}");
+    assert!(text.contains("80 kept by sample_spacing 10"), "{text}");
+    assert!(
+        text.contains(&format!("{capped} kept by num_scenarios_per_type")),
+        "{text}"
+    );
+    let mut json_args = args.to_vec();
+    json_args.push("--json");
+    let v: serde_json::Value = serde_json::from_str(&ok(&json_args)).unwrap();
+    assert_eq!(v["samples"], capped);
+    assert_eq!(v["stages"]["steps"][0]["step"], "num_scenarios_per_type");
+    assert_eq!(v["stages"]["steps"][0]["kept"], capped);
+
+    // Without --splitter the interpolation fails, naming the key and the way out.
+    let bad = carp(&args[..args.len() - 2]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("log_names") && err.contains("--splitter") && err.contains("val.yaml"),
+        "{err}"
+    );
+    // A key the devkit does not have.
+    std::fs::write(&filter, "num_scenarios_per_type: 2\nscenario_kinds: [a]\n").unwrap();
+    let bad = carp(&args);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("scenario_kinds") && err.contains("val.yaml"),
+        "{err}"
+    );
+}
