@@ -358,3 +358,16 @@ fn standard_split_files_load() {
     }
     load("challenge14.yaml");
 }
+
+#[test]
+fn non_finite_numbers_are_not_taken_as_null() {
+    let dir = tempfile::tempdir().unwrap();
+    for text in [
+        "timestamp_threshold_s: .nan\n",
+        "ego_displacement_minimum_m: .inf\n",
+    ] {
+        let p = write(dir.path(), "n.yaml", text);
+        let r = ScenarioFilter::from_yaml_file(&p);
+        assert!(r.is_err(), "{text}: {r:?}");
+    }
+}

@@ -336,9 +336,11 @@ impl ScenarioFilter {
             _ => {}
         }
         let finite = |key: &str, v: Option<f64>, min: f64| match v {
-            Some(t) if !(t.is_finite() && t >= min) => {
-                Err(format!("{key}: must be a finite number ≥ {min}, got {t}"))
-            }
+            Some(t) if !(t.is_finite() && t >= min) => Err(if min.is_finite() {
+                format!("{key}: must be a finite number ≥ {min}, got {t}")
+            } else {
+                format!("{key}: must be a finite number, got {t}")
+            }),
             _ => Ok(()),
         };
         finite("timestamp_threshold_s", self.timestamp_threshold_s, 0.0)?;
