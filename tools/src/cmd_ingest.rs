@@ -6,6 +6,7 @@ use carp_ingest::index::{
     LogSplitter, ScenarioFilter, ScenarioMapping, StageCounts, build_index, find_log_files,
     write_index,
 };
+use carp_ingest::log::log_name_of;
 use carp_ingest::map::{read_map, resolve_map};
 use carp_ingest::mappack::{MapPack, write_pack};
 use clap::Args;
@@ -152,7 +153,11 @@ pub fn run(a: IngestArgs) -> Result<()> {
             Err(e) => map_errors.push(format!("{e:#}")),
         }
     }
-    let logs_ok = dbs.len() - report.skipped.len();
+    let excluded = dbs
+        .iter()
+        .filter(|p| !filter.accepts_log(&log_name_of(p)))
+        .count();
+    let logs_ok = dbs.len() - report.skipped.len() - excluded;
     let rows_per_s = report.lidar_pc_rows as f64 / index_secs.max(1e-9);
     if a.json {
         let v = serde_json::json!({
@@ -163,6 +168,7 @@ pub fn run(a: IngestArgs) -> Result<()> {
             "skipped": report.skipped.iter().map(|s| serde_json::json!({
                 "path": s.path, "reason": s.reason_code, "message": s.message})).collect::<Vec<_>>(),
             "map_errors": map_errors,
+            "logs_excluded_by_log_names": excluded,
             "stages": stages_json(&report.counts, spacing),
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
@@ -176,6 +182,12 @@ pub fn run(a: IngestArgs) -> Result<()> {
             rows_per_s,
             index_secs
         );
+        if excluded > 0 {
+            println!(
+                "  {excluded} of {} logs not read: not in the filter's log_names",
+                dbs.len()
+            );
+        }
         print_stages(&report.counts, spacing);
         for (loc, n) in &pack_summary {
             println!("  map pack {loc}: {n} elements");
@@ -190,6 +202,13 @@ pub fn run(a: IngestArgs) -> Result<()> {
         for e in &map_errors {
             println!("  map error: {e}");
         }
+    }
+    if excluded == dbs.len() {
+        bail!(
+            "none of the {} logs under {} is in the filter's log_names",
+            dbs.len(),
+            a.data.display()
+        );
     }
     if logs_ok == 0 {
         bail!("no log could be indexed");

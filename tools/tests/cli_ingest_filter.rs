@@ -136,6 +136,12 @@ fn ingest_takes_devkit_filter_with_splitter_and_reports_each_stage() {
         err.contains("log_names") && err.contains("--splitter") && err.contains("val.yaml"),
         "{err}"
     );
+    // A filter whose log_names matches none of the logs: no silent empty index.
+    std::fs::write(&filter, "log_names: [not-a-log-here]\n").unwrap();
+    let bad = carp(&args[..args.len() - 2]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("log_names"), "{err}");
     // A key the devkit does not have.
     std::fs::write(&filter, "num_scenarios_per_type: 2\nscenario_kinds: [a]\n").unwrap();
     let bad = carp(&args);
