@@ -1,4 +1,7 @@
-# The 14 nuPlan challenge scenario types (Val14 / Test14 selection), 100 per type, 15 s apart.
+# The 14 nuPlan challenge scenario types (the same list as the devkit's
+# nuplan_challenge_scenarios.yaml), with Val14's selection parameters (100 per type, 15 s apart)
+# applied to whatever logs --data holds. Not the published splits: for those use val14.yaml,
+# reduced_val14.yaml, test14_random.yaml, test14_hard.yaml. Unlike those, invalid goals are kept.
 scenario_types:
   - starting_left_turn
   - starting_right_turn
