@@ -49,6 +49,10 @@ pub struct IngestArgs {
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Unreadable logs accepted before the command exits non-zero (default 0). The index of
+    /// the readable logs is written either way; the skipped ones are listed with their reasons.
+    #[arg(long, default_value_t = 0)]
+    pub allow_failures: usize,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -215,6 +219,17 @@ pub fn run(a: IngestArgs) -> Result<()> {
     }
     if !map_errors.is_empty() {
         bail!("{} map pack(s) failed", map_errors.len());
+    }
+    if report.skipped.len() > a.allow_failures {
+        bail!(
+            "{} of {} logs could not be read, {} allowed (--allow-failures N); the index {} holds \
+             the other logs' {} samples, the reasons are listed above",
+            report.skipped.len(),
+            dbs.len(),
+            a.allow_failures,
+            a.out.join("index.arrow").display(),
+            report.rows.len()
+        );
     }
     Ok(())
 }

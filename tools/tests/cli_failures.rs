@@ -234,9 +234,11 @@ fn damaged_corpus_is_reported_file_by_file_and_good_logs_are_cached() {
         ],
     );
     let ingest_out = String::from_utf8_lossy(&ingest.stdout).into_owned();
+    // Logs that cannot be indexed make ingest fail after it wrote the good logs' index.
+    assert_clean_failure(&ingest, "ingest over a damaged corpus");
     assert!(
-        !text(&ingest).contains("panicked"),
-        "ingest panicked\n{}",
+        text(&ingest).contains("allowed (--allow-failures N)"),
+        "{}",
         text(&ingest)
     );
     let build = run(
