@@ -35,7 +35,7 @@ use rayon::prelude::*;
 use crate::batch::{Batch, D_A, D_M, Dims, EGO_CATEGORY};
 use crate::encode::decode_batch;
 use crate::error::{CacheError, Result};
-use crate::manifest::Manifest;
+use crate::manifest::{Manifest, Partition};
 use crate::rng::Rng;
 use crate::schema::Layout;
 use crate::shard::{map_file, read_ipc};
@@ -670,6 +670,8 @@ pub struct Loader {
     manifest: Arc<Manifest>,
     packs: Arc<BTreeMap<String, Arc<PackGeometry>>>,
     opts: LoaderOptions,
+    /// Thread pool of the parallel decode (`None`: rayon's global pool).
+    pool: Option<Arc<rayon::ThreadPool>>,
 }
 
 impl Loader {
@@ -720,6 +722,7 @@ impl Loader {
             manifest: Arc::new(manifest),
             packs: Arc::new(packs),
             opts,
+            pool: None,
         })
     }
 
@@ -734,6 +737,7 @@ impl Loader {
             manifest: Arc::new(m),
             packs: Arc::clone(&self.packs),
             opts: self.opts,
+            pool: self.pool.clone(),
         }
     }
 
@@ -797,16 +801,86 @@ impl Loader {
 
     /// Batches of one epoch, produced on a background thread.
     pub fn iter_epoch(&self, epoch: u64) -> BatchIter {
+        self.iter_epoch_part(epoch, Partition::WHOLE)
+    }
+
+    /// The same loader with other options (batch size, seed, ...); map packs and the manifest
+    /// are shared, nothing is re-read.
+    pub fn with_options(&self, opts: LoaderOptions) -> Result<Self> {
+        if opts.batch_size == 0 {
+            return Err(CacheError::Options("batch_size must be > 0".into()));
+        }
+        Ok(Self {
+            dir: self.dir.clone(),
+            manifest: Arc::clone(&self.manifest),
+            packs: Arc::clone(&self.packs),
+            opts,
+            pool: self.pool.clone(),
+        })
+    }
+
+    /// The same loader decoding on `pool` instead of rayon's global pool (a process forked
+    /// after the global pool started, e.g. a PyTorch DataLoader worker, must not use it: its
+    /// threads do not exist in the child).
+    pub fn with_thread_pool(mut self, pool: Arc<rayon::ThreadPool>) -> Self {
+        self.pool = Some(pool);
+        self
+    }
+
+    /// Samples part `part` receives per epoch from [`Loader::iter_epoch_part`].
+    pub fn part_len(&self, part: Partition) -> u64 {
+        let (n, c, i) = (self.manifest.samples, part.count.max(1) as u64, part.index as u64);
+        if self.opts.drop_last {
+            n / c
+        } else {
+            n / c + u64::from(i < n % c)
+        }
+    }
+
+    /// Batches part `part` yields per epoch.
+    pub fn part_batches(&self, part: Partition) -> u64 {
+        let (n, b) = (self.part_len(part), self.opts.batch_size as u64);
+        if self.opts.drop_last {
+            n / b
+        } else {
+            n.div_ceil(b)
+        }
+    }
+
+    /// Batches of one epoch holding only part `part.index` of `part.count` of its samples: the
+    /// epoch's draw sequence is the same for every part (the same shard order, window draws
+    /// and shuffles as [`Loader::iter_epoch`]) and part `i` keeps the samples at positions
+    /// `p ≡ i (mod count)` of it, so the parts together deliver every sample once (data-parallel
+    /// workers and ranks). With `drop_last` the last `samples % count` drawn samples are
+    /// skipped so every part gets the same number of samples and batches. Each part still
+    /// reads every shard; only its own rows are decoded and expanded.
+    pub fn iter_epoch_part(&self, epoch: u64, part: Partition) -> BatchIter {
         let (tx, rx) = sync_channel(self.opts.prefetch.max(1));
         let order = self.order(epoch);
+        let count = part.count.max(1) as u64;
+        let keep_below = if self.opts.drop_last {
+            self.manifest.samples / count * count
+        } else {
+            u64::MAX
+        };
         let producer = Producer {
             dir: self.dir.clone(),
             manifest: Arc::clone(&self.manifest),
             packs: Arc::clone(&self.packs),
             opts: self.opts,
+            part_index: part.index as u64,
+            part_count: count,
+            keep_below,
         };
         let draw_seed = mix(mix(self.opts.seed, epoch), 0xD1A5);
-        let handle = std::thread::spawn(move || Arc::new(producer).run(order, draw_seed, tx));
+        let pool = self.pool.clone();
+        let handle = std::thread::spawn(move || {
+            let producer = Arc::new(producer);
+            match pool {
+                Some(pool) => pool.install(|| producer.run(order, draw_seed, tx)),
+                None => producer.run(order, draw_seed, tx),
+            }
+        });
         BatchIter {
             rx,
             handle: Some(handle),
@@ -819,6 +893,12 @@ struct Producer {
     manifest: Arc<Manifest>,
     packs: Arc<BTreeMap<String, Arc<PackGeometry>>>,
     opts: LoaderOptions,
+    /// Keep only draws at positions ≡ `part_index` (mod `part_count`).
+    part_index: u64,
+    /// Number of parts (≥ 1).
+    part_count: u64,
+    /// Keep only draws at positions below this (`drop_last` with several parts).
+    keep_below: u64,
 }
 
 impl Producer {
@@ -897,6 +977,7 @@ impl Producer {
         let mut incoming = shards.iter();
         let mut open: Vec<OpenShard> = Vec::with_capacity(window);
         let mut pending: Vec<Drawn> = Vec::with_capacity(bs);
+        let mut drawn = 0u64;
         let mut failed = false;
         let mut shard_error = None;
         'draw: loop {
@@ -922,7 +1003,11 @@ impl Producer {
             let sh = &mut open[k];
             let r = sh.rows[sh.next];
             sh.next += 1;
-            pending.push(sh.slice_row(r));
+            let pos = drawn;
+            drawn += 1;
+            if pos < self.keep_below && pos % self.part_count == self.part_index {
+                pending.push(sh.slice_row(r));
+            }
             if sh.next == sh.rows.len() {
                 open.remove(k);
             }

@@ -338,3 +338,53 @@ fn shuffled_batches_carry_the_stored_rows() {
     }
     assert_eq!(n, src.rows.len());
 }
+
+#[test]
+fn parts_split_the_epoch_draw_sequence() {
+    let (_d, _src, cache) = built();
+    let opts = LoaderOptions {
+        batch_size: 3,
+        seed: 5,
+        ..LoaderOptions::default()
+    };
+    let l = open(&cache, opts);
+    let whole: Vec<Batch> = l.iter_epoch(2).map(|b| b.unwrap()).collect();
+    let whole_tokens: Vec<String> = whole.iter().flat_map(|b| b.tokens.clone()).collect();
+    let n = whole_tokens.len();
+    let count = 3;
+    for drop_last in [false, true] {
+        let l = l
+            .with_options(LoaderOptions { drop_last, ..opts })
+            .unwrap();
+        let mut lens = Vec::new();
+        for index in 0..count {
+            let part = carp_cache::Partition { index, count };
+            let batches: Vec<Batch> = l.iter_epoch_part(2, part).map(|b| b.unwrap()).collect();
+            assert_eq!(batches.len() as u64, l.part_batches(part));
+            let got: Vec<String> = batches.iter().flat_map(|b| b.tokens.clone()).collect();
+            assert_eq!(got.len() as u64, l.part_len(part));
+            lens.push(got.len());
+            // Part `index` holds draw positions index, index + count, ... of the whole epoch.
+            let keep = if drop_last { n / count * count } else { n };
+            let want: Vec<String> = (index..keep)
+                .step_by(count)
+                .map(|p| whole_tokens[p].clone())
+                .collect();
+            if drop_last {
+                let full = want.len() / 3 * 3;
+                assert_eq!(got, want[..full]);
+            } else {
+                assert_eq!(got, want);
+            }
+            // Sample tensors equal the whole epoch's for the same token.
+            let (b, p) = (&batches[0], index);
+            assert_eq!(b.anchor[..3], whole[p / 3].anchor[(p % 3) * 3..(p % 3) * 3 + 3]);
+        }
+        if drop_last {
+            assert!(lens.iter().all(|&x| x == lens[0]), "{lens:?}");
+        } else {
+            assert_eq!(lens.iter().sum::<usize>(), n);
+        }
+    }
+    assert!(l.with_options(LoaderOptions { batch_size: 0, ..opts }).is_err());
+}
