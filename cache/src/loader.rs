@@ -829,7 +829,11 @@ impl Loader {
 
     /// Samples part `part` receives per epoch from [`Loader::iter_epoch_part`].
     pub fn part_len(&self, part: Partition) -> u64 {
-        let (n, c, i) = (self.manifest.samples, part.count.max(1) as u64, part.index as u64);
+        let (n, c, i) = (
+            self.manifest.samples,
+            part.count.max(1) as u64,
+            part.index as u64,
+        );
         if self.opts.drop_last {
             n / c
         } else {

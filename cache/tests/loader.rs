@@ -353,9 +353,7 @@ fn parts_split_the_epoch_draw_sequence() {
     let n = whole_tokens.len();
     let count = 3;
     for drop_last in [false, true] {
-        let l = l
-            .with_options(LoaderOptions { drop_last, ..opts })
-            .unwrap();
+        let l = l.with_options(LoaderOptions { drop_last, ..opts }).unwrap();
         let mut lens = Vec::new();
         for index in 0..count {
             let part = carp_cache::Partition { index, count };
@@ -378,7 +376,10 @@ fn parts_split_the_epoch_draw_sequence() {
             }
             // Sample tensors equal the whole epoch's for the same token.
             let (b, p) = (&batches[0], index);
-            assert_eq!(b.anchor[..3], whole[p / 3].anchor[(p % 3) * 3..(p % 3) * 3 + 3]);
+            assert_eq!(
+                b.anchor[..3],
+                whole[p / 3].anchor[(p % 3) * 3..(p % 3) * 3 + 3]
+            );
         }
         if drop_last {
             assert!(lens.iter().all(|&x| x == lens[0]), "{lens:?}");
@@ -386,5 +387,11 @@ fn parts_split_the_epoch_draw_sequence() {
             assert_eq!(lens.iter().sum::<usize>(), n);
         }
     }
-    assert!(l.with_options(LoaderOptions { batch_size: 0, ..opts }).is_err());
+    assert!(
+        l.with_options(LoaderOptions {
+            batch_size: 0,
+            ..opts
+        })
+        .is_err()
+    );
 }

@@ -139,11 +139,19 @@ fn fields(b: Batch, d: &Dims) -> Vec<Field> {
         F32("ego_future", vec![n, d.t, 3], b.ego_future),
         Bool("ego_future_mask", vec![n, d.t], b.ego_future_mask),
         F32("ego_future_eval", vec![n, d.t10, 3], b.ego_future_eval),
-        Bool("ego_future_eval_mask", vec![n, d.t10], b.ego_future_eval_mask),
+        Bool(
+            "ego_future_eval_mask",
+            vec![n, d.t10],
+            b.ego_future_eval_mask,
+        ),
         F32("agents", vec![n, d.n, d.h1, D_A], b.agents),
         Bool("agents_mask", vec![n, d.n, d.h1], b.agents_mask),
         F32("agents_future", vec![n, d.n, d.t, 3], b.agents_future),
-        Bool("agents_future_mask", vec![n, d.n, d.t], b.agents_future_mask),
+        Bool(
+            "agents_future_mask",
+            vec![n, d.n, d.t],
+            b.agents_future_mask,
+        ),
         F32("static_objects", vec![n, d.s, D_A], b.static_objects),
         Bool("static_mask", vec![n, d.s], b.static_mask),
         F32("map_lanes", vec![n, d.m, 3 * d.np, D_M], b.map_lanes),
@@ -208,9 +216,7 @@ impl Cache {
     #[new]
     fn new(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
         let opts = LoaderOptions::default();
-        let loader = py
-            .detach(|| Loader::open(&path, opts))
-            .map_err(py_err)?;
+        let loader = py.detach(|| Loader::open(&path, opts)).map_err(py_err)?;
         Ok(Self { dir: path, loader })
     }
 
@@ -390,7 +396,8 @@ fn bench_rust_loader(
         ..LoaderOptions::default()
     };
     let l = Loader::open(&path, opts).map_err(py_err)?;
-    let l = split_loader(&l, &path, Split::parse(split)?, val_every)?.with_thread_pool(process_pool()?);
+    let l =
+        split_loader(&l, &path, Split::parse(split)?, val_every)?.with_thread_pool(process_pool()?);
     py.detach(move || {
         let t0 = Instant::now();
         let mut n = 0u64;
@@ -449,7 +456,8 @@ fn dump_reference_batches(
     };
     let l = Loader::open(&path, opts).map_err(py_err)?;
     let d = l.dims();
-    let io = |p: &Path, e: std::io::Error| DamagedCacheError::new_err(format!("{}: {e}", p.display()));
+    let io =
+        |p: &Path, e: std::io::Error| DamagedCacheError::new_err(format!("{}: {e}", p.display()));
     let mut written = 0;
     for (i, b) in l.iter_epoch(epoch).enumerate() {
         if max_batches.is_some_and(|m| i >= m) {
@@ -459,8 +467,14 @@ fn dump_reference_batches(
         let dir = out_dir.join(format!("batch-{i:04}"));
         std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
         let mut files = vec![
-            ("tokens.txt".to_string(), (b.tokens.join("\n") + "\n").into_bytes()),
-            ("locations.txt".to_string(), (b.locations.join("\n") + "\n").into_bytes()),
+            (
+                "tokens.txt".to_string(),
+                (b.tokens.join("\n") + "\n").into_bytes(),
+            ),
+            (
+                "locations.txt".to_string(),
+                (b.locations.join("\n") + "\n").into_bytes(),
+            ),
         ];
         b.tokens.clear();
         b.locations.clear();
