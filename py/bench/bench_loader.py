@@ -4,8 +4,8 @@ Python iterator (`Cache.loader`, dicts of NumPy arrays), through the Rust loader
 (`carp.bench_rust_loader`: the same loader threads, no Python objects), and through
 `scripts/read_cache.py` (pure pyarrow, one sample at a time) for reference.
 
-Each repeat times one shuffled epoch of both loaders, alternating (epoch 1, 2, ...; epoch 0
-warms the page cache); the median of the repeats is printed with the ratio. read_cache.py is
+Each repeat times `--epochs` shuffled epochs of both loaders, alternating (epochs 1, 2, ...;
+epoch 0 warms the page cache); the median of the repeats is printed with the ratio. read_cache.py is
 timed as the marginal cost per sample: (t(K tokens) - t(1 token)) / (K - 1), so its process
 start and imports are not counted against it.
 
@@ -50,12 +50,20 @@ def make_cache(out, logs, minutes):
     return out / "cache"
 
 
-def python_epoch(cache, batch_size, seed, epoch):
+def python_epochs(cache, batch_size, seed, epoch, k):
     t0 = time.perf_counter()
     n = 0
-    for b in cache.loader(batch_size, seed=seed, split="all", epochs=1, start_epoch=epoch):
+    for b in cache.loader(batch_size, seed=seed, split="all", epochs=k, start_epoch=epoch):
         n += b["agents"].shape[0]
     return n, time.perf_counter() - t0
+
+
+def rust_epochs(path, batch_size, seed, epoch, k):
+    n, s = 0, 0.0
+    for e in range(epoch, epoch + k):
+        dn, ds = carp.bench_rust_loader(path, batch_size, seed, True, e)
+        n, s = n + dn, s + ds
+    return n, s
 
 
 def read_cache_rate(cache, tokens):
@@ -83,6 +91,7 @@ def main(argv):
     ap.add_argument("--batch-size", type=int, default=64)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--epochs", type=int, default=3, help="epochs per timed run")
     ap.add_argument("--read-cache-samples", type=int, default=48)
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
@@ -93,14 +102,14 @@ def main(argv):
     bs = a.batch_size
     # Warm-up: epoch 0 through both (page cache, thread pools).
     carp.bench_rust_loader(path, bs, a.seed, True, 0)
-    python_epoch(cache, bs, a.seed, 0)
+    python_epochs(cache, bs, a.seed, 0, 1)
     rust, py = [], []
     for rep in range(a.repeats):
-        e = rep + 1
-        n, s = carp.bench_rust_loader(path, bs, a.seed, True, e)
+        e = 1 + rep * a.epochs
+        n, s = rust_epochs(path, bs, a.seed, e, a.epochs)
         rust.append(n / s)
-        n2, s2 = python_epoch(cache, bs, a.seed, e)
-        assert n2 == n == cache.samples, (n, n2, cache.samples)
+        n2, s2 = python_epochs(cache, bs, a.seed, e, a.epochs)
+        assert n2 == n == cache.samples * a.epochs, (n, n2, cache.samples)
         py.append(n2 / s2)
     r_med, p_med = statistics.median(rust), statistics.median(py)
     tokens = [t for b in cache.loader(a.read_cache_samples, seed=1, split="all", epochs=1)
@@ -123,7 +132,7 @@ def main(argv):
     if a.json:
         print(json.dumps(res))
         return 0
-    print(f"cache {path}: {cache.samples} samples, batch {bs}, shuffled, median of {a.repeats} epochs")
+    print(f"cache {path}: {cache.samples} samples, batch {bs}, shuffled, median of {a.repeats} runs of {a.epochs} epochs")
     print(f"  rust loader (no Python objects)   {r_med:12.0f} samples/s   "
           f"(runs: {', '.join(f'{x:.0f}' for x in rust)})")
     print(f"  python iterator (NumPy dicts)     {p_med:12.0f} samples/s   "
