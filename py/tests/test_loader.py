@@ -5,6 +5,8 @@ pyarrow, the manifest read as JSON, and the carp CLI's error messages."""
 import itertools
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -262,3 +264,8 @@ def test_damaged_shard_raises_the_cli_error(cache_copy, tmp_path):
     assert v.value.problems == cli["problems"]
     assert str(v.value).splitlines()[0] == cli_error("verify", cache_copy)
     assert c.verify(raise_on_damage=False)["problems"] == cli["problems"]
+
+
+def test_import_carp_does_not_import_torch():
+    code = "import sys, carp; assert 'torch' not in sys.modules, 'torch imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)

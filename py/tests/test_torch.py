@@ -1,17 +1,10 @@
 """carp.torch.CarpDataset with a real torch.utils.data.DataLoader (skipped without torch)."""
 
-import subprocess
-import sys
 from collections import Counter
 
 import pytest
 
 import carp
-
-
-def test_import_carp_does_not_import_torch():
-    code = "import sys, carp; assert 'torch' not in sys.modules, 'torch imported'"
-    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 torch = pytest.importorskip("torch")
@@ -47,7 +40,6 @@ def test_two_workers_cover_every_sample_once(cache_dir):
 def test_ranks_and_workers_shard_the_split(cache_dir):
     cache = carp.Cache(cache_dir)
     n = cache.split_samples("train")
-    per_rank = []
     for drop_last in (False, True):
         seen = Counter()
         batches = []
@@ -66,7 +58,6 @@ def test_ranks_and_workers_shard_the_split(cache_dir):
             assert n - 4 * 4 < sum(seen.values()) <= n
         else:
             assert sum(seen.values()) == n
-        per_rank.append(batches)
 
 
 def test_dataset_pickles_without_native_state(cache_dir):
