@@ -827,15 +827,17 @@ impl Loader {
         self
     }
 
-    /// Samples part `part` receives per epoch from [`Loader::iter_epoch_part`].
+    /// Samples part `part` yields per epoch from [`Loader::iter_epoch_part`] (with `drop_last`,
+    /// its full batches only).
     pub fn part_len(&self, part: Partition) -> u64 {
         let (n, c, i) = (
             self.manifest.samples,
             part.count.max(1) as u64,
             part.index as u64,
         );
+        let b = self.opts.batch_size.max(1) as u64;
         if self.opts.drop_last {
-            n / c
+            n / c / b * b
         } else {
             n / c + u64::from(i < n % c)
         }

@@ -195,6 +195,7 @@ def test_parts_cover_each_sample_once(cache, drop_last):
             want = want[: len(want) // 5 * 5]
         assert got == want
         assert len(batches) == it.batches_per_epoch
+        assert len(got) == it.samples_per_epoch
         sizes.append(len(batches))
         # Per-sample tensors equal the whole-epoch batch rows of the same token.
         for b in batches[:2]:
