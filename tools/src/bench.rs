@@ -64,6 +64,9 @@ fn print_line(l: &Line, json: bool) {
 /// Runs the benchmarks.
 pub fn run(a: BenchArgs) -> Result<()> {
     let what = a.what.as_str();
+    if what == "device" {
+        return crate::device_check::run(&a);
+    }
     let all = what == "all";
     let data = a.out.join("synth");
     let cache = a.out.join("cache");

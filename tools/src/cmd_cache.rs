@@ -323,12 +323,34 @@ pub struct BenchArgs {
     /// Minutes per log.
     #[arg(long, default_value_t = 2.0)]
     pub minutes: f64,
-    /// Which benchmark: ingest, cache, loader, train or all.
+    /// Which benchmark: ingest, cache, loader, train, all, or device (the GPU check's
+    /// backend probe: needs --cache; not part of all).
     #[arg(long, default_value = "all")]
     pub what: String,
     /// Print results as JSON lines.
     #[arg(long)]
     pub json: bool,
+    /// `--what device`: backend to check (cpu or wgpu).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+    /// `--what device`: training config (model size; the features come from the cache).
+    #[arg(long, default_value = "configs/train/default.yaml")]
+    pub config: PathBuf,
+    /// `--what device`: cache to take the batches from.
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+    /// `--what device`: comma-separated batch sizes to time IL and RL at.
+    #[arg(long, default_value = "64")]
+    pub batches: String,
+    /// `--what device`: timed steps per stage and batch size (after one warm-up).
+    #[arg(long, default_value_t = 3)]
+    pub steps: usize,
+    /// `--what device`: steps of the loss comparison against flex (0 = skip it).
+    #[arg(long, default_value_t = 3)]
+    pub loss_steps: usize,
+    /// `--what device`: batch size of the loss comparison (default: the first of --batches).
+    #[arg(long)]
+    pub loss_batch: Option<usize>,
 }
 
 /// Runs `carp bench`.

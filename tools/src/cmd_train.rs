@@ -302,10 +302,30 @@ pub fn bench_train(json: bool, cache: Option<&Path>) -> Result<()> {
     cfg.training.batch_size = 64;
     let batch = carp_train::testkit::synthetic_batch(&cfg.features, 64, 1);
     let device = select(DeviceChoice::Cpu)?;
+    // Timed steps per stage (after one warm-up); CARP_BENCH_TRAIN_STEPS overrides the 3.
+    let steps = std::env::var("CARP_BENCH_TRAIN_STEPS")
+        .ok()
+        .and_then(|s| s.parse::<usize>().ok())
+        .unwrap_or(3);
+    let params = carp_train::checkpoint::num_params(&carp_train::model::Planner::new(
+        &cfg,
+        &device.clone().without_autodiff(),
+    ));
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"metric": "train parameters (D=256, 3 layers)", "value": params, "unit": "parameters"})
+        );
+    } else {
+        println!(
+            "{:<46} {params:>10} parameters",
+            "train parameters (D=256, 3 layers)"
+        );
+    }
     let (il, rl) = carp_train::run::bench_throughput(
         &cfg,
         &batch,
-        3,
+        steps,
         &device,
         &carp_train::testkit::drivable,
     )?;

@@ -8,6 +8,7 @@ mod cmd_export;
 mod cmd_ingest;
 mod cmd_synth;
 mod cmd_train;
+mod device_check;
 mod model_planner;
 mod progress;
 mod render;

@@ -376,35 +376,79 @@ pub fn bench_throughput(
     device: &Device,
     drivable: DrivableFn<'_>,
 ) -> Result<(f64, f64)> {
+    let il = bench_stage(cfg, Stage::Il, batch, steps, device, drivable)?;
+    let rl = bench_stage(cfg, Stage::Rl, batch, steps, device, drivable)?;
+    Ok((il, rl))
+}
+
+/// Samples per second of `steps` optimiser steps of `stage` on `batch` (after one untimed
+/// warm-up step), from a freshly initialised planner on `device`.
+pub fn bench_stage(
+    cfg: &TrainConfig,
+    stage: Stage,
+    batch: &Batch,
+    steps: usize,
+    device: &Device,
+    drivable: DrivableFn<'_>,
+) -> Result<f64> {
     let dims = Dims::from_config(&cfg.features);
     check_batch(batch, &dims)?;
     let dev = device.clone().without_autodiff();
     let dev_ad = dev.clone().autodiff();
     dev_ad.seed(cfg.training.seed);
-    let mut rates = [0.0f64; 2];
-    for (k, stage) in [Stage::Il, Stage::Rl].into_iter().enumerate() {
-        let mut c = cfg.clone();
-        c.training.stage = stage;
-        let mut planner = Planner::new(&c, &dev_ad);
-        let mut optim = optimizer(&c);
-        let mut rng = Rng::new(c.training.seed);
-        let old = planner.valid();
-        let mut run_step = |planner: Planner| -> Result<Planner> {
-            let (loss, _) =
-                step_loss(&planner, &old, batch, &c, &dev, &dev_ad, &mut rng, drivable)?;
-            let grads = GradientsParams::from_grads(loss.backward(), &planner);
-            let p = optim.step(c.training.lr, planner, grads);
-            let _ = dev.sync();
-            Ok(p)
-        };
-        planner = run_step(planner)?; // warm-up
-        let t0 = Instant::now();
-        for _ in 0..steps.max(1) {
-            planner = run_step(planner)?;
-        }
-        rates[k] = (batch.size * steps.max(1)) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+    let mut c = cfg.clone();
+    c.training.stage = stage;
+    let mut planner = Planner::new(&c, &dev_ad);
+    let mut optim = optimizer(&c);
+    let mut rng = Rng::new(c.training.seed);
+    let old = planner.valid();
+    let mut run_step = |planner: Planner| -> Result<Planner> {
+        let (loss, _) = step_loss(&planner, &old, batch, &c, &dev, &dev_ad, &mut rng, drivable)?;
+        let grads = GradientsParams::from_grads(loss.backward(), &planner);
+        let p = optim.step(c.training.lr, planner, grads);
+        let _ = dev.sync();
+        Ok(p)
+    };
+    planner = run_step(planner)?; // warm-up
+    let t0 = Instant::now();
+    for _ in 0..steps.max(1) {
+        planner = run_step(planner)?;
     }
-    Ok((rates[0], rates[1]))
+    Ok((batch.size * steps.max(1)) as f64 / t0.elapsed().as_secs_f64().max(1e-9))
+}
+
+/// Total losses of the first optimiser steps of `stage`, one per batch of `batches`, from a
+/// freshly initialised planner on `device` with the model's dropout off: every other random
+/// draw (weights, mode dropout, RL action noise) comes from the trainer's own seeded RNG, so two
+/// backends given the same batches must agree up to floating-point error (the GPU check compares
+/// a device against flex this way).
+pub fn first_losses(
+    cfg: &TrainConfig,
+    stage: Stage,
+    batches: &[Batch],
+    device: &Device,
+    drivable: DrivableFn<'_>,
+) -> Result<Vec<f32>> {
+    let dims = Dims::from_config(&cfg.features);
+    let dev = device.clone().without_autodiff();
+    let dev_ad = dev.clone().autodiff();
+    dev_ad.seed(cfg.training.seed);
+    let mut c = cfg.clone();
+    c.training.stage = stage;
+    c.model.dropout = 0.0;
+    let mut planner = Planner::new(&c, &dev_ad);
+    let mut optim = optimizer(&c);
+    let mut rng = Rng::new(c.training.seed);
+    let old = planner.valid();
+    let mut out = Vec::with_capacity(batches.len());
+    for batch in batches {
+        check_batch(batch, &dims)?;
+        let (loss, _) = step_loss(&planner, &old, batch, &c, &dev, &dev_ad, &mut rng, drivable)?;
+        out.push(scalar(loss.clone()));
+        let grads = GradientsParams::from_grads(loss.backward(), &planner);
+        planner = optim.step(c.training.lr, planner, grads);
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

@@ -111,7 +111,10 @@ fn run_stage(stage: Stage) -> Vec<(f64, Vec<(String, f64)>)> {
 
 fn stage_json(rows: &[(f64, Vec<(String, f64)>)]) -> Value {
     let mut obj = serde_json::Map::new();
-    obj.insert("loss".into(), json!(rows.iter().map(|r| r.0).collect::<Vec<_>>()));
+    obj.insert(
+        "loss".into(),
+        json!(rows.iter().map(|r| r.0).collect::<Vec<_>>()),
+    );
     for (k, (name, _)) in rows[0].1.iter().enumerate() {
         obj.insert(
             name.clone(),
@@ -180,7 +183,10 @@ fn check(stage: Stage, name: &str) {
         assert_eq!(g.len(), w.len(), "{name}.{k}: step count");
         for (i, (a, b)) in g.iter().zip(&w).enumerate() {
             if !close(*a, *b) {
-                bad.push(format!("{name}.{k}[step {}]: got {a}, reference {b}", i + 1));
+                bad.push(format!(
+                    "{name}.{k}[step {}]: got {a}, reference {b}",
+                    i + 1
+                ));
             }
         }
     }
