@@ -144,9 +144,8 @@ fn check(stage: Stage, name: &str) {
              cargo test -p carp-train --test loss_regression and set `commit` to the commit \
              whose code produced the values."
         );
-        if doc.get("commit").is_none() {
-            doc["commit"] = json!("<set me>");
-        }
+        // The regenerator names the commit whose code produced the new values.
+        doc["commit"] = json!("<set me>");
         doc[name] = got;
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         let tmp = path.with_extension("json.tmp");
