@@ -54,7 +54,7 @@ case "$DEVICE" in
   wgpu|gpu)
     DEVICE=wgpu
     CONFIG="${CONFIG:-configs/train/default.yaml}"; BATCHES="${BATCHES:-64,256,1024}"
-    STEPS="${GPU_CHECK_STEPS:-3}"; LOGS=4; MINUTES=3 ;;
+    STEPS="${GPU_CHECK_STEPS:-3}"; LOGS=4; MINUTES=5 ;;
   *) echo "gpu-check: --device cpu or wgpu" >&2; exit 2 ;;
 esac
 mkdir -p "$OUT"
