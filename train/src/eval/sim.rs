@@ -258,12 +258,15 @@ pub fn simulate(
         next.t = (i + 1) as f64 * dt;
         ego.push(next);
     }
+    // Devkit: the history records iterations 0..N-2 (the state reached at the last iteration is
+    // never added), while the expert trajectory spans all N iterations.
+    let scored = n - 1;
     let input = MetricInput {
         map,
         params: cfg.params,
-        ego: &ego,
+        ego: &ego[..scored],
         expert: &expert,
-        agents: &agents,
+        agents: &agents[..scored],
     };
     let report = evaluate(&input);
     let cls = report.scores.cls();

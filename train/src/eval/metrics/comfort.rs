@@ -1,12 +1,19 @@
-//! `ego_is_comfortable`: Savitzky–Golay smoothed accelerations, jerks, yaw rate and yaw
-//! acceleration must stay strictly inside the devkit bounds (nuplan-format §5.2).
+//! `ego_is_comfortable` as the devkit computes it (`ego_is_comfortable.py` and
+//! `metrics/utils/state_extractors.py`, devkit commit e9241677): six Savitzky–Golay signals
+//! must stay strictly inside the devkit bounds (nuplan-format §5.2).
 //!
-//! The Savitzky–Golay filter here fits a least-squares polynomial to each window of uniformly
-//! spaced samples and evaluates it (or its derivative) at the sample itself. Windows are
-//! clipped to the series length, the polynomial order to window − 1, and near the ends the
-//! window is shifted inside the series (scipy's `mode='interp'`). For odd windows this is
-//! exactly scipy's `savgol_filter`; for the even window 8 scipy evaluates at the half-sample
-//! window centre, this evaluates at the sample (same smoothing, no half-step shift).
+//! Devkit quirks reproduced here (see [`ego_is_comfortable`]):
+//! - accelerations are `DynamicCarState.center_acceleration_2d`: the rear-axle acceleration
+//!   plus `d·(ω² + α)` on the longitudinal axis only (not the rigid-body `a − ω²d`, `vω + αd`);
+//!   in simulation the rear-axle lateral acceleration is 0, so the lateral signal is 0;
+//! - the jerk magnitude differentiates the smoothed *rear-axle* acceleration magnitude;
+//! - accelerations use an even window (8) that scipy evaluates at the half-sample window
+//!   centre in the interior; the yaw rate and yaw acceleration use the default window 5
+//!   (the extractor's `window_length=15` argument is never passed on).
+//!
+//! [`savgol`] is scipy's `savgol_filter` with `mode='interp'`: interior samples use the
+//! window's least-squares polynomial at its centre, the first and last `window // 2` samples
+//! the polynomial of the first/last window at the sample.
 
 use super::MetricInput;
 
@@ -23,8 +30,7 @@ pub const MAX_YAW_RATE: f64 = 0.95;
 /// |yaw acceleration| bound, rad/s².
 pub const MAX_YAW_ACCEL: f64 = 1.93;
 
-/// Savitzky–Golay estimate of the `deriv`-th derivative of `y` (uniform step `dx`) with a
-/// `window`-point, `poly`-order fit.
+/// scipy `savgol_filter(y, window.min(len), poly, deriv, delta=dx, mode='interp')`.
 pub fn savgol(y: &[f64], window: usize, poly: usize, deriv: usize, dx: f64) -> Vec<f64> {
     let n = y.len();
     if n == 0 {
@@ -35,15 +41,23 @@ pub fn savgol(y: &[f64], window: usize, poly: usize, deriv: usize, dx: f64) -> V
     if deriv > p {
         return vec![0.0; n];
     }
-    let half = (w - 1) / 2;
+    let half = w / 2;
+    let fact: f64 = (1..=deriv).map(|k| k as f64).product();
     let mut out = Vec::with_capacity(n);
     for i in 0..n {
-        let start = i.saturating_sub(half).min(n - w);
-        // Local abscissa in samples, centred on i.
-        let xs: Vec<f64> = (start..start + w).map(|j| j as f64 - i as f64).collect();
+        // (window start, evaluation abscissa relative to the window start)
+        let (start, pos) = if i < half {
+            (0, i as f64)
+        } else if i + half >= n {
+            (n - w, (i - (n - w)) as f64)
+        } else if w % 2 == 1 {
+            (i - half, half as f64)
+        } else {
+            // Even window: scipy's coefficients sit at the half-sample centre.
+            (i + 1 - half, half as f64 - 0.5)
+        };
+        let xs: Vec<f64> = (0..w).map(|j| j as f64 - pos).collect();
         let coef = polyfit(&xs, &y[start..start + w], p);
-        // d^k/dx^k of Σ c_m x^m at x = 0 is k!·c_k; convert from samples to units of dx.
-        let fact: f64 = (1..=deriv).map(|k| k as f64).product();
         out.push(coef[deriv] * fact / dx.powi(deriv as i32));
     }
     out
@@ -128,18 +142,18 @@ pub fn unwrap(h: &[f64]) -> Vec<f64> {
     out
 }
 
-/// Computes the signals from raw body-frame centre accelerations and headings at step `dt`.
-pub fn comfort_signals(lon: &[f64], lat: &[f64], heading: &[f64], dt: f64) -> ComfortSignals {
-    let lon_s = savgol(lon, 8, 2, 0, dt);
-    let lat_s = savgol(lat, 8, 2, 0, dt);
-    let mag_raw: Vec<f64> = lon.iter().zip(lat).map(|(a, b)| a.hypot(*b)).collect();
-    let mag_s = savgol(&mag_raw, 8, 2, 0, dt);
+/// Computes the signals from the devkit's raw accelerations (centre longitudinal, centre
+/// lateral, rear-axle magnitude) and headings at mean step `dt`.
+pub fn comfort_signals(lon: &[f64], lat: &[f64], mag: &[f64], heading: &[f64], dt: f64) -> ComfortSignals {
+    let lon_s = round8(savgol(lon, 8, 2, 0, dt));
+    let lat_s = round8(savgol(lat, 8, 2, 0, dt));
+    let mag_s = round8(savgol(mag, 8, 2, 0, dt));
     let h = unwrap(heading);
     ComfortSignals {
         jerk: round8(savgol(&mag_s, 15, 2, 1, dt)),
         lon_jerk: round8(savgol(&lon_s, 15, 2, 1, dt)),
-        lon_accel: round8(lon_s),
-        lat_accel: round8(lat_s),
+        lon_accel: lon_s,
+        lat_accel: lat_s,
         yaw_rate: round8(savgol(&h, 5, 2, 1, dt)),
         yaw_accel: round8(savgol(&h, 5, 3, 2, dt)),
     }
@@ -157,18 +171,22 @@ pub fn signals_comfortable(s: &ComfortSignals) -> bool {
         && s.yaw_accel.iter().all(|a| a.abs() < MAX_YAW_ACCEL)
 }
 
-/// Runs the metric on the ego run; returns (signals, score).
+/// Runs the metric on the ego run; returns (signals, score). Devkit quirk: the longitudinal
+/// acceleration is `a + d·(ω² + α)` (its `center_acceleration_2d`), the lateral one the
+/// rear-axle lateral acceleration (0 for carp's bicycle states) and the jerk magnitude comes
+/// from the rear-axle acceleration `|a|`.
 pub fn ego_is_comfortable(input: &MetricInput<'_>) -> (ComfortSignals, f64) {
-    let acc: Vec<[f64; 2]> = input
+    let d = input.params.rear_axle_to_center;
+    let lon: Vec<f64> = input
         .ego
         .iter()
-        .map(|s| s.center_accel(&input.params))
+        .map(|s| s.accel + d * (s.yaw_rate * s.yaw_rate + s.yaw_accel))
         .collect();
-    let lon: Vec<f64> = acc.iter().map(|a| a[0]).collect();
-    let lat: Vec<f64> = acc.iter().map(|a| a[1]).collect();
+    let lat: Vec<f64> = vec![0.0; input.ego.len()];
+    let mag: Vec<f64> = input.ego.iter().map(|s| s.accel.abs()).collect();
     let heading: Vec<f64> = input.ego.iter().map(|s| s.heading).collect();
     let dt = super::mean_dt(input.ego).max(1e-6);
-    let sig = comfort_signals(&lon, &lat, &heading, dt);
+    let sig = comfort_signals(&lon, &lat, &mag, &heading, dt);
     let score = if signals_comfortable(&sig) { 1.0 } else { 0.0 };
     (sig, score)
 }

@@ -128,7 +128,8 @@ pub fn evaluate(input: &MetricInput<'_>) -> MetricReport {
     let da = drivable_area::drivable_area_compliance(input);
     let dd = driving_direction::driving_direction_compliance(input, &status, dt);
     let pr = progress::progress_metrics(input);
-    let tt = ttc::time_to_collision_within_bound(input, &status, &col.at_fault_steps);
+    let contacts: Vec<(usize, u32)> = col.collisions.iter().map(|c| (c.step, c.track)).collect();
+    let tt = ttc::time_to_collision_within_bound(input, &status, &col.at_fault_steps, &contacts);
     let sl = speed_limit::speed_limit_compliance(input, &status);
     let (cs, comfort_score) = comfort::ego_is_comfortable(input);
     let scores = aggregate::MetricScores {

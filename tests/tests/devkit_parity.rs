@@ -1,0 +1,399 @@
+//! Closed-loop parity with the official nuplan-devkit (issue 10), against the fixtures that
+//! `scripts/devkit/closed_loop.py` wrote from the devkit itself (see
+//! `tests/fixtures/devkit/closed_loop/README.md`; the devkit is not on a registry, so CI
+//! cannot run it and these files carry its answers).
+//!
+//! The scenarios are regenerated here with `carp synth` (byte-identical for the same seed)
+//! and looked up by token; then:
+//! - carp's scenario window gives the devkit's iterations (same lidar_pc timestamps);
+//! - carp's metric code scoring the devkit's own rollouts gives every metric within 1e-3;
+//! - carp's metric code scoring carp's rollouts gives what the devkit gives on them.
+
+use carp_ingest::log::LogData;
+use carp_ingest::map::{MapModel, read_map, resolve_map};
+use carp_train::eval::map_query::MapQuery;
+use carp_train::eval::metrics::{MetricInput, MetricScores, evaluate};
+use carp_train::eval::sim::{expert_state, frame_agents, window_frames};
+use carp_train::eval::{ScenarioSpec, SimConfig, VehicleParams, VehicleState};
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// The `carp synth` runs the fixtures were made from: (location, seed, logs, minutes).
+pub const SYNTH_RUNS: [(&str, u64, usize, f64); 3] = [
+    ("us-nv-las-vegas-strip", 11, 2, 2.0),
+    ("us-ma-boston", 12, 2, 2.0),
+    ("us-pa-pittsburgh-hazelwood", 13, 2, 2.0),
+];
+
+/// Metric-value tolerance of the parity checks.
+const TOL: f64 = 1e-3;
+
+fn fixture_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/devkit/closed_loop")
+}
+
+fn read_json(path: &Path) -> serde_json::Value {
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .read_to_end(&mut bytes)
+        .unwrap();
+    let text = if path.extension().is_some_and(|e| e == "gz") {
+        let mut s = String::new();
+        flate2::read::GzDecoder::new(&bytes[..])
+            .read_to_string(&mut s)
+            .unwrap();
+        s
+    } else {
+        String::from_utf8(bytes).unwrap()
+    };
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Logs and maps of the regenerated datasets.
+struct Data {
+    _dir: tempfile::TempDir,
+    logs: BTreeMap<String, (LogData, String)>,
+    maps: BTreeMap<String, MapModel>,
+}
+
+fn data() -> &'static Data {
+    static D: OnceLock<Data> = OnceLock::new();
+    D.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut logs = BTreeMap::new();
+        let mut maps = BTreeMap::new();
+        for (loc, seed, n, minutes) in SYNTH_RUNS {
+            let out = dir.path().join(loc);
+            let rep = carp_synth::synth(&carp_synth::SynthOptions {
+                out: out.clone(),
+                seed,
+                logs: n,
+                minutes_per_log: minutes,
+                location: loc.to_string(),
+                agent_density: 1.0,
+            })
+            .unwrap();
+            for db in &rep.db_paths {
+                let log = carp_ingest::log::read_any(db).unwrap();
+                logs.insert(log.meta.log_name.clone(), (log, loc.to_string()));
+            }
+            let src = resolve_map(&out.join("maps"), loc).unwrap();
+            maps.insert(
+                loc.to_string(),
+                read_map(&src.gpkg, &src.location, &src.version).unwrap(),
+            );
+        }
+        Data {
+            _dir: dir,
+            logs,
+            maps,
+        }
+    })
+}
+
+/// A devkit ego row `[t_us, x, y, heading, vx, vy, ax, ay, steer, yaw_rate, yaw_accel,
+/// steer_rate]` as a carp state at scenario time `(t_us − t0)/1e6`.
+fn row_state(r: &serde_json::Value, t0: i64) -> VehicleState {
+    let f = |i: usize| r[i].as_f64().unwrap();
+    VehicleState {
+        t: (r[0].as_i64().unwrap() - t0) as f64 * 1e-6,
+        x: f(1),
+        y: f(2),
+        heading: f(3),
+        v: f(4),
+        accel: f(6),
+        steer: f(8),
+        yaw_rate: f(9),
+        yaw_accel: f(10),
+    }
+}
+
+/// One scenario of a fixture, resolved against the regenerated data.
+struct Case<'a> {
+    log: &'a LogData,
+    map: &'a MapModel,
+    frames: Vec<usize>,
+    t0: i64,
+}
+
+fn case<'a>(d: &'a Data, sc: &serde_json::Value) -> Case<'a> {
+    let token = sc["token"].as_str().unwrap();
+    let (log, loc) = &d.logs[sc["log_name"].as_str().unwrap()];
+    let frame = log
+        .frames
+        .iter()
+        .position(|f| f.token.hex() == token)
+        .unwrap_or_else(|| panic!("token {token} not in {}", log.meta.log_name));
+    let spec = ScenarioSpec::at_frame(log, frame, sc["scenario_type"].as_str().unwrap());
+    let frames = window_frames(log, spec.frame, &SimConfig::default()).unwrap();
+    Case {
+        log,
+        map: &d.maps[loc],
+        frames,
+        t0: log.frames[frames[0]].timestamp_us,
+    }
+}
+
+fn metric_map(s: &MetricScores) -> BTreeMap<&'static str, f64> {
+    BTreeMap::from([
+        ("no_ego_at_fault_collisions", s.no_ego_at_fault_collisions),
+        ("drivable_area_compliance", s.drivable_area_compliance),
+        ("ego_is_making_progress", s.ego_is_making_progress),
+        ("driving_direction_compliance", s.driving_direction_compliance),
+        (
+            "ego_progress_along_expert_route",
+            s.ego_progress_along_expert_route,
+        ),
+        (
+            "time_to_collision_within_bound",
+            s.time_to_collision_within_bound,
+        ),
+        ("speed_limit_compliance", s.speed_limit_compliance),
+        ("ego_is_comfortable", s.ego_is_comfortable),
+    ])
+}
+
+/// Scores the ego rows of a devkit run with carp's metrics; returns (metric scores, scenario score).
+fn carp_scores(c: &Case<'_>, rows: &[serde_json::Value]) -> (BTreeMap<&'static str, f64>, f64) {
+    let ego: Vec<VehicleState> = rows.iter().map(|r| row_state(r, c.t0)).collect();
+    let expert: Vec<VehicleState> = c
+        .frames
+        .iter()
+        .map(|&f| expert_state(c.log, f, (c.log.frames[f].timestamp_us - c.t0) as f64 * 1e-6))
+        .collect();
+    let agents: Vec<_> = c.frames[..ego.len()]
+        .iter()
+        .map(|&f| frame_agents(c.log, f))
+        .collect();
+    let q = MapQuery::new(c.map);
+    let rep = evaluate(&MetricInput {
+        map: &q,
+        params: VehicleParams::PACIFICA,
+        ego: &ego,
+        expert: &expert,
+        agents: &agents,
+    });
+    (metric_map(&rep.scores), rep.scores.cls())
+}
+
+/// Compares carp's scoring of every run in `fixture` with the devkit's; returns the mismatch lines.
+fn compare_metrics(fixture: &serde_json::Value) -> (usize, Vec<String>) {
+    let d = data();
+    let mut checked = 0;
+    let mut bad = Vec::new();
+    for sc in fixture["scenarios"].as_array().unwrap() {
+        let c = case(d, sc);
+        for (key, run) in sc["runs"].as_object().unwrap() {
+            if !key.starts_with("nr/") {
+                continue;
+            }
+            let rows = run["ego"].as_array().unwrap();
+            let (mine, score) = carp_scores(&c, rows);
+            for (name, v) in &mine {
+                let dv = run["metrics"][*name].as_f64().unwrap();
+                checked += 1;
+                if (v - dv).abs() > TOL {
+                    bad.push(format!(
+                        "{} {} {key} {name}: carp {v:.4} devkit {dv:.4}",
+                        sc["scenario_type"].as_str().unwrap(),
+                        &sc["token"].as_str().unwrap()[..8],
+                    ));
+                }
+            }
+            let ds = run["score"].as_f64().unwrap();
+            if (score - ds).abs() > TOL {
+                bad.push(format!(
+                    "{} {key} score: carp {score:.4} devkit {ds:.4}",
+                    &sc["token"].as_str().unwrap()[..8]
+                ));
+            }
+        }
+    }
+    (checked, bad)
+}
+
+#[test]
+fn scenario_window_is_the_devkits() {
+    let fx = read_json(&fixture_dir().join("devkit_runs.json.gz"));
+    let d = data();
+    let scenarios = fx["scenarios"].as_array().unwrap();
+    assert!(scenarios.len() >= 24, "{} scenarios", scenarios.len());
+    for sc in scenarios {
+        let c = case(d, sc);
+        let devkit: Vec<i64> = sc["expert"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r[0].as_i64().unwrap())
+            .collect();
+        let carp: Vec<i64> = c
+            .frames
+            .iter()
+            .map(|&f| c.log.frames[f].timestamp_us)
+            .collect();
+        assert_eq!(carp, devkit, "{}", sc["token"]);
+        // The expert's rear-axle pose at each iteration is the log's.
+        for (r, &f) in sc["expert"].as_array().unwrap().iter().zip(&c.frames) {
+            let e = c.log.frames[f].ego;
+            let dx = (r[1].as_f64().unwrap() - e.x).hypot(r[2].as_f64().unwrap() - e.y);
+            assert!(dx < 1e-5, "{}: expert pose off by {dx}", sc["token"]);
+        }
+    }
+}
+
+#[test]
+fn carp_metrics_on_devkit_rollouts_match_the_devkit() {
+    let fx = read_json(&fixture_dir().join("devkit_runs.json.gz"));
+    let (checked, bad) = compare_metrics(&fx);
+    assert!(checked >= 24 * 3 * 8, "only {checked} metric values checked");
+    assert!(
+        bad.is_empty(),
+        "{} of {checked} metric values differ by more than {TOL}:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
+}
+
+#[test]
+fn carp_metrics_on_carp_rollouts_match_the_devkit() {
+    let fx = read_json(&fixture_dir().join("devkit_scores_carp.json.gz"));
+    let (checked, bad) = compare_metrics(&fx);
+    assert!(checked >= 24 * 3 * 8, "only {checked} metric values checked");
+    assert!(
+        bad.is_empty(),
+        "{} of {checked} metric values differ by more than {TOL}:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
+}
+
+type Planner = fn(&carp_train::eval::PlannerInput<'_>) -> carp_train::eval::Trajectory;
+
+fn idm_default(i: &carp_train::eval::PlannerInput<'_>) -> carp_train::eval::Trajectory {
+    carp_train::eval::planners::idm(i, &carp_train::eval::planners::IdmConfig::default())
+}
+
+const PLANNERS: [(&str, Planner); 3] = [
+    ("expert", carp_train::eval::planners::log_replay),
+    ("idm", idm_default),
+    ("cv", carp_train::eval::planners::constant_velocity),
+];
+
+/// carp's simulation of one fixture scenario with one planner.
+fn carp_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_train::eval::ScenarioResult {
+    let token = sc["token"].as_str().unwrap();
+    let frame = c
+        .log
+        .frames
+        .iter()
+        .position(|f| f.token.hex() == token)
+        .unwrap();
+    let spec = ScenarioSpec::at_frame(c.log, frame, sc["scenario_type"].as_str().unwrap());
+    let q = MapQuery::new(c.map);
+    let mut planner = p;
+    carp_train::eval::simulate(c.log, &q, &spec, &mut planner, &SimConfig::default()).unwrap()
+}
+
+/// Writes carp's rollouts of the fixture scenarios in the harness's input format to
+/// `$CARP_DEVKIT_EXPORT` (run with `--ignored`; see the fixture README).
+#[test]
+#[ignore = "generator for tests/fixtures/devkit/closed_loop (needs CARP_DEVKIT_EXPORT)"]
+fn export_carp_rollouts() {
+    let Ok(out) = std::env::var("CARP_DEVKIT_EXPORT") else {
+        panic!("set CARP_DEVKIT_EXPORT to the output JSON path");
+    };
+    let fx = read_json(&fixture_dir().join("devkit_runs.json.gz"));
+    let d = data();
+    let mut scenarios = Vec::new();
+    for sc in fx["scenarios"].as_array().unwrap() {
+        let c = case(d, sc);
+        let mut runs = serde_json::Map::new();
+        for (name, p) in PLANNERS {
+            let r = carp_run(&c, sc, p);
+            let rows: Vec<serde_json::Value> = r
+                .ego
+                .iter()
+                .zip(&c.frames)
+                .map(|(s, &f)| {
+                    serde_json::json!([
+                        c.log.frames[f].timestamp_us,
+                        s.x, s.y, s.heading, s.v, 0.0, s.accel, 0.0, s.steer, s.yaw_rate,
+                        s.yaw_accel, 0.0
+                    ])
+                })
+                .collect();
+            runs.insert(format!("nr/{name}"), serde_json::json!({ "ego": rows, "carp_score": r.cls }));
+        }
+        scenarios.push(serde_json::json!({
+            "token": sc["token"], "log_name": sc["log_name"],
+            "scenario_type": sc["scenario_type"], "runs": runs,
+        }));
+    }
+    let v = serde_json::json!({ "scenarios": scenarios });
+    std::fs::write(&out, serde_json::to_string(&v).unwrap()).unwrap();
+}
+
+/// Largest rear-axle position gap (m) between carp's and the devkit's simulated ego over the
+/// iterations the devkit records, and the two scenario scores.
+fn sim_gaps(planner: &str) -> Vec<(String, f64, f64, f64)> {
+    let fx = read_json(&fixture_dir().join("devkit_runs.json.gz"));
+    let d = data();
+    let p = PLANNERS.iter().find(|(n, _)| *n == planner).unwrap().1;
+    let mut out = Vec::new();
+    for sc in fx["scenarios"].as_array().unwrap() {
+        let c = case(d, sc);
+        let run = &sc["runs"][format!("nr/{planner}")];
+        let r = carp_run(&c, sc, p);
+        let gap = run["ego"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(&r.ego)
+            .map(|(row, s)| (row[1].as_f64().unwrap() - s.x).hypot(row[2].as_f64().unwrap() - s.y))
+            .fold(0.0, f64::max);
+        out.push((
+            format!("{} {}", sc["scenario_type"].as_str().unwrap(), &sc["token"].as_str().unwrap()[..8]),
+            gap,
+            run["score"].as_f64().unwrap(),
+            r.cls,
+        ));
+    }
+    out
+}
+
+fn check_sim(planner: &str) {
+    let gaps = sim_gaps(planner);
+    let bad: Vec<String> = gaps
+        .iter()
+        .filter(|(_, g, ds, cs)| *g > 0.05 || (ds - cs).abs() > 0.01)
+        .map(|(n, g, ds, cs)| format!("{n}: max gap {g:.3} m, devkit {ds:.4} carp {cs:.4}"))
+        .collect();
+    assert!(
+        bad.is_empty(),
+        "{planner}: {} of {} scenarios off:\n{}",
+        bad.len(),
+        gaps.len(),
+        bad.join("\n")
+    );
+}
+
+#[test]
+#[ignore = "simulation parity (issue 10 item 5/6): carp's tracker/bicycle/IDM are not yet the devkit's"]
+fn simulated_expert_matches_the_devkit() {
+    check_sim("expert");
+}
+
+#[test]
+#[ignore = "simulation parity (issue 10 item 5/6): carp's tracker/bicycle/IDM are not yet the devkit's"]
+fn simulated_idm_matches_the_devkit() {
+    check_sim("idm");
+}
+
+#[test]
+#[ignore = "simulation parity (issue 10 item 5): carp's tracker/bicycle are not yet the devkit's"]
+fn simulated_constant_velocity_matches_the_devkit() {
+    check_sim("cv");
+}
