@@ -531,6 +531,24 @@ def cmd_score(a: argparse.Namespace) -> None:
     write_json(Path(a.out), out)
 
 
+def cmd_merge(a: argparse.Namespace) -> None:
+    """Merges `simulate` outputs of the same scenarios run with different planners/modes
+    (e.g. one process per planner); keeps the scenarios present in every input."""
+    parts = [load_json(Path(p)) for p in a.inputs]
+    out = {"devkit_commit": DEVKIT_COMMIT, "scenarios": []}
+    common = set.intersection(*[{s["token"] for s in p["scenarios"]} for p in parts])
+    for s in parts[0]["scenarios"]:
+        if s["token"] not in common:
+            continue
+        m = dict(s)
+        m["runs"] = {}
+        for p in parts:
+            m["runs"].update(next(x for x in p["scenarios"] if x["token"] == s["token"])["runs"])
+        out["scenarios"].append(m)
+    write_json(Path(a.out), out)
+    print(f"merged {len(out['scenarios'])} scenarios")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -544,8 +562,11 @@ def main() -> None:
             p.add_argument("--modes", default="nr,r")
         else:
             p.add_argument("--rollouts", required=True)
+    m = sub.add_parser("merge")
+    m.add_argument("--out", required=True)
+    m.add_argument("inputs", nargs="+")
     a = ap.parse_args()
-    {"simulate": cmd_simulate, "score": cmd_score}[a.cmd](a)
+    {"simulate": cmd_simulate, "score": cmd_score, "merge": cmd_merge}[a.cmd](a)
 
 
 if __name__ == "__main__":

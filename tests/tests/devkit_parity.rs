@@ -187,7 +187,8 @@ fn compare_metrics(fixture: &serde_json::Value) -> (usize, Vec<String>) {
     for sc in fixture["scenarios"].as_array().unwrap() {
         let c = case(d, sc);
         for (key, run) in sc["runs"].as_object().unwrap() {
-            if !key.starts_with("nr/") {
+            // Runs the devkit itself failed on carry `error` and no metrics.
+            if !key.starts_with("nr/") || run.get("metrics").is_none() {
                 continue;
             }
             let rows = run["ego"].as_array().unwrap();
@@ -346,6 +347,9 @@ fn sim_gaps(planner: &str) -> Vec<(String, f64, f64, f64)> {
     for sc in fx["scenarios"].as_array().unwrap() {
         let c = case(d, sc);
         let run = &sc["runs"][format!("nr/{planner}")];
+        if run.get("ego").is_none() {
+            continue;
+        }
         let r = carp_run(&c, sc, p);
         let gap = run["ego"]
             .as_array()

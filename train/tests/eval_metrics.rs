@@ -245,13 +245,13 @@ fn ttc_with_braking_lead() {
     ];
     let inp = input(&q, &e, &agents);
     let st = statuses(&q, &e);
-    let r = time_to_collision_within_bound(&inp, &st, &[]);
+    let r = time_to_collision_within_bound(&inp, &st, &[], &[]);
     assert!(r.ttc[0].is_infinite());
     assert!((r.ttc[1] - 1.3).abs() < 1e-9, "{:?}", r.ttc);
     assert!((r.ttc[2] - 0.7).abs() < 1e-9, "{:?}", r.ttc);
     assert_eq!(r.score, 0.0);
     // Only the first two frames: TTC 1.3 > 0.95 → passes.
-    let r2 = time_to_collision_within_bound(&input(&q, &e[..2], &agents[..2]), &st[..2], &[]);
+    let r2 = time_to_collision_within_bound(&input(&q, &e[..2], &agents[..2]), &st[..2], &[], &[]);
     assert_eq!(r2.score, 1.0);
     // A car at bearing 40° crossing southwards at 5 m/s: boxes would overlap from
     // t ≈ 0.713 s (its y-range reaches ego's) to 1.01 s (ego's rear passes x = 7).
@@ -269,7 +269,7 @@ fn ttc_with_braking_lead() {
         speed: 5.0,
     }]];
     // Inside one lane only tracks within 30° count: ignored.
-    let r3 = time_to_collision_within_bound(&input(&q, &e[..1], &crossing), &st[..1], &[]);
+    let r3 = time_to_collision_within_bound(&input(&q, &e[..1], &crossing), &st[..1], &[], &[]);
     assert!(r3.ttc[0].is_infinite());
     // In an intersection tracks within 150° count: TTC = 0.8 s.
     let mut imap = straight_map();
@@ -282,7 +282,7 @@ fn ttc_with_braking_lead() {
     let iq = MapQuery::new(&imap);
     let ist = statuses(&iq, &e[..1]);
     assert!(ist[0].in_intersection);
-    let r4 = time_to_collision_within_bound(&input(&iq, &e[..1], &crossing), &ist, &[]);
+    let r4 = time_to_collision_within_bound(&input(&iq, &e[..1], &crossing), &ist, &[], &[]);
     assert!((r4.ttc[0] - 0.8).abs() < 1e-9, "{:?}", r4.ttc);
 }
 

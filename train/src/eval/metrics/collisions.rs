@@ -6,7 +6,7 @@ use std::collections::BTreeSet;
 use carp_ingest::log::Category;
 
 use super::{EgoMapStatus, MetricInput};
-use crate::eval::geometry::{segment_intersects_box, wrap_angle};
+use crate::eval::geometry::segment_intersects_box;
 
 /// Speed at or below which ego or a track counts as stopped, m/s.
 pub const STOPPED_SPEED_THRESHOLD: f64 = 0.05;
@@ -116,7 +116,8 @@ pub fn no_at_fault_collisions(input: &MetricInput<'_>, status: &[EgoMapStatus]) 
     let mut collisions = Vec::new();
     for (i, ego) in input.ego.iter().enumerate() {
         let fp = ego.footprint(&input.params);
-        let ego_speed = ego.center_speed(&input.params);
+        // Devkit `DynamicCarState.speed`: the rear-axle speed.
+        let ego_speed = ego.v.abs();
         let mut agents: Vec<_> = input.agents.get(i).map_or(&[][..], |a| a).iter().collect();
         agents.sort_by_key(|a| a.track);
         for a in agents {
@@ -124,12 +125,19 @@ pub fn no_at_fault_collisions(input: &MetricInput<'_>, status: &[EgoMapStatus]) 
                 continue;
             }
             seen.insert(a.track);
-            let bearing = (a.bx.y - ego.y).atan2(a.bx.x - ego.x);
+            // Devkit `is_track_stopped`: objects that are not agents always count as stopped.
+            let agent = matches!(
+                a.category,
+                Category::Vehicle | Category::Pedestrian | Category::Bicycle
+            );
+            let (dx, dy) = (a.bx.x - ego.x, a.bx.y - ego.y);
+            let n = dx.hypot(dy);
+            let angle = (ego.heading.cos() * dx / n + ego.heading.sin() * dy / n).acos();
             let kind = if ego_speed <= STOPPED_SPEED_THRESHOLD {
                 CollisionType::StoppedEgo
-            } else if a.speed <= STOPPED_SPEED_THRESHOLD {
+            } else if !agent || a.speed <= STOPPED_SPEED_THRESHOLD {
                 CollisionType::StoppedTrack
-            } else if wrap_angle(bearing - ego.heading).abs() > BEHIND_ANGLE_DEG.to_radians() {
+            } else if angle > BEHIND_ANGLE_DEG.to_radians() {
                 CollisionType::ActiveRear
             } else {
                 let [f0, f1] = fp.front_edge();

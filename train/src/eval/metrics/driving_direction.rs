@@ -20,23 +20,33 @@ pub struct DrivingDirectionReport {
     pub score: f64,
 }
 
-/// Per-step progress of the centre along the baseline of its lane at that step (0 off-lane).
-pub fn baseline_progress(input: &MetricInput<'_>, status: &[EgoMapStatus]) -> Vec<f64> {
-    let step = |i: usize| -> f64 {
-        let Some(lane) = status.get(i).and_then(|s| s.center_lane) else {
-            return 0.0;
+/// Devkit `_extract_metric` per-step progress: along the baseline of the first driven-route
+/// object while it stays the same object; 0 on entering a new one, off the route, and (devkit
+/// quirk: a falsy distance) when the distance to the baseline start is exactly 0.
+pub fn baseline_progress(input: &MetricInput<'_>, _status: &[EgoMapStatus]) -> Vec<f64> {
+    let centres: Vec<_> = input.ego.iter().map(|s| s.center(&input.params)).collect();
+    let route = super::progress::get_route(input.map, &centres);
+    let mut out = Vec::with_capacity(centres.len());
+    let mut prev_obj = route.first().and_then(|r| r.first().copied());
+    let mut prev_d: Option<f64> = None;
+    for (c, objs) in centres.iter().zip(&route) {
+        let Some(first) = objs.first().copied() else {
+            out.push(0.0);
+            continue;
         };
-        let line = input.map.baseline(lane);
-        let a = project_onto_polyline(line, input.ego[i - 1].center(&input.params));
-        let b = project_onto_polyline(line, input.ego[i].center(&input.params));
-        match (a, b) {
-            (Some(a), Some(b)) => b.s - a.s,
-            _ => 0.0,
+        if prev_obj == Some(first) {
+            let d = project_onto_polyline(input.map.baseline(first), *c).map_or(0.0, |p| p.s);
+            out.push(match prev_d {
+                Some(p) if d != 0.0 => d - p,
+                _ => 0.0,
+            });
+            prev_d = Some(d);
+        } else {
+            prev_d = None;
+            out.push(0.0);
+            prev_obj = Some(first);
         }
-    };
-    let out: Vec<f64> = (0..input.ego.len())
-        .map(|i| if i == 0 { 0.0 } else { step(i) })
-        .collect();
+    }
     out
 }
 
@@ -51,28 +61,19 @@ pub fn direction_score(max_backward: f64) -> f64 {
     }
 }
 
-/// Runs the metric; `dt` is the step length.
+/// Runs the metric; `dt` is the step length. Devkit: the movement over the last
+/// `int(1 s / dt)` steps plus the current one, `|min|` over all steps.
 pub fn driving_direction_compliance(
     input: &MetricInput<'_>,
     status: &[EgoMapStatus],
     dt: f64,
 ) -> DrivingDirectionReport {
     let prog = baseline_progress(input, status);
-    let w = ((TIME_HORIZON / dt.max(1e-6)).round() as usize).max(1);
-    let mut worst: f64 = 0.0;
-    // A window of w steps covers the movements prog[j+1..=j+w].
-    let n = prog.len();
-    if n > 1 {
-        for start in 1..n {
-            let end = (start + w).min(n);
-            let sum: f64 = prog[start..end].iter().sum();
-            worst = worst.min(sum);
-            if end == n {
-                break;
-            }
-        }
-    }
-    let max_backward = -worst;
+    let w = (TIME_HORIZON / dt.max(1e-6) + 1e-9) as usize;
+    let worst = (0..prog.len())
+        .map(|i| prog[i.saturating_sub(w)..=i].iter().sum::<f64>())
+        .fold(f64::INFINITY, f64::min);
+    let max_backward = if worst.is_finite() { worst.abs() } else { 0.0 };
     DrivingDirectionReport {
         max_backward,
         score: direction_score(max_backward),

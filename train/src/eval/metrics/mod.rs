@@ -6,6 +6,7 @@ pub mod collisions;
 pub mod comfort;
 pub mod drivable_area;
 pub mod driving_direction;
+pub mod lanes;
 pub mod progress;
 pub mod speed_limit;
 pub mod ttc;
@@ -118,10 +119,16 @@ pub struct MetricReport {
 
 /// Runs all eight metrics on one run.
 pub fn evaluate(input: &MetricInput<'_>) -> MetricReport {
+    let common = lanes::in_common_or_connected(input);
     let status: Vec<EgoMapStatus> = input
         .ego
         .iter()
-        .map(|s| ego_map_status(input.map, &input.params, s))
+        .zip(&common)
+        .map(|(s, c)| EgoMapStatus {
+            // Devkit: "in multiple lanes or non-drivable area" = not in common/connected lanes.
+            multiple_lanes_or_off_lane: !c,
+            ..ego_map_status(input.map, &input.params, s)
+        })
         .collect();
     let dt = mean_dt(input.ego).max(1e-6);
     let col = collisions::no_at_fault_collisions(input, &status);
