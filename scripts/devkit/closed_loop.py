@@ -528,7 +528,7 @@ def cmd_score(a: argparse.Namespace) -> None:
             entry["runs"][key] = sco
             print(f"{g['token'][:8]} {key:10s} devkit score of the given run {sco['score']:.4f}", flush=True)
         out["scenarios"].append(entry)
-    write_json(Path(a.out), out)
+        write_json(Path(a.out), out)  # after every scenario, so a cut-short run keeps its part
 
 
 def cmd_merge(a: argparse.Namespace) -> None:

@@ -11,8 +11,9 @@
 
 use carp_ingest::log::LogData;
 use carp_ingest::map::{MapModel, read_map, resolve_map};
+use carp_train::eval::MetricScores;
 use carp_train::eval::map_query::MapQuery;
-use carp_train::eval::metrics::{MetricInput, MetricScores, evaluate};
+use carp_train::eval::metrics::{MetricInput, evaluate};
 use carp_train::eval::sim::{expert_state, frame_agents, window_frames};
 use carp_train::eval::{ScenarioSpec, SimConfig, VehicleParams, VehicleState};
 use std::collections::BTreeMap;
@@ -142,7 +143,10 @@ fn metric_map(s: &MetricScores) -> BTreeMap<&'static str, f64> {
         ("no_ego_at_fault_collisions", s.no_ego_at_fault_collisions),
         ("drivable_area_compliance", s.drivable_area_compliance),
         ("ego_is_making_progress", s.ego_is_making_progress),
-        ("driving_direction_compliance", s.driving_direction_compliance),
+        (
+            "driving_direction_compliance",
+            s.driving_direction_compliance,
+        ),
         (
             "ego_progress_along_expert_route",
             s.ego_progress_along_expert_route,
@@ -162,7 +166,13 @@ fn carp_scores(c: &Case<'_>, rows: &[serde_json::Value]) -> (BTreeMap<&'static s
     let expert: Vec<VehicleState> = c
         .frames
         .iter()
-        .map(|&f| expert_state(c.log, f, (c.log.frames[f].timestamp_us - c.t0) as f64 * 1e-6))
+        .map(|&f| {
+            expert_state(
+                c.log,
+                f,
+                (c.log.frames[f].timestamp_us - c.t0) as f64 * 1e-6,
+            )
+        })
         .collect();
     let agents: Vec<_> = c.frames[..ego.len()]
         .iter()
@@ -249,7 +259,10 @@ fn scenario_window_is_the_devkits() {
 fn carp_metrics_on_devkit_rollouts_match_the_devkit() {
     let fx = read_json(&fixture_dir().join("devkit_runs.json.gz"));
     let (checked, bad) = compare_metrics(&fx);
-    assert!(checked >= 24 * 3 * 8, "only {checked} metric values checked");
+    assert!(
+        checked >= 24 * 3 * 8,
+        "only {checked} metric values checked"
+    );
     assert!(
         bad.is_empty(),
         "{} of {checked} metric values differ by more than {TOL}:\n{}",
@@ -262,7 +275,10 @@ fn carp_metrics_on_devkit_rollouts_match_the_devkit() {
 fn carp_metrics_on_carp_rollouts_match_the_devkit() {
     let fx = read_json(&fixture_dir().join("devkit_scores_carp.json.gz"));
     let (checked, bad) = compare_metrics(&fx);
-    assert!(checked >= 24 * 3 * 8, "only {checked} metric values checked");
+    assert!(
+        checked >= 24 * 3 * 8,
+        "only {checked} metric values checked"
+    );
     assert!(
         bad.is_empty(),
         "{} of {checked} metric values differ by more than {TOL}:\n{}",
@@ -321,12 +337,24 @@ fn export_carp_rollouts() {
                 .map(|(s, &f)| {
                     serde_json::json!([
                         c.log.frames[f].timestamp_us,
-                        s.x, s.y, s.heading, s.v, 0.0, s.accel, 0.0, s.steer, s.yaw_rate,
-                        s.yaw_accel, 0.0
+                        s.x,
+                        s.y,
+                        s.heading,
+                        s.v,
+                        0.0,
+                        s.accel,
+                        0.0,
+                        s.steer,
+                        s.yaw_rate,
+                        s.yaw_accel,
+                        0.0
                     ])
                 })
                 .collect();
-            runs.insert(format!("nr/{name}"), serde_json::json!({ "ego": rows, "carp_score": r.cls }));
+            runs.insert(
+                format!("nr/{name}"),
+                serde_json::json!({ "ego": rows, "carp_score": r.cls }),
+            );
         }
         scenarios.push(serde_json::json!({
             "token": sc["token"], "log_name": sc["log_name"],
@@ -359,7 +387,11 @@ fn sim_gaps(planner: &str) -> Vec<(String, f64, f64, f64)> {
             .map(|(row, s)| (row[1].as_f64().unwrap() - s.x).hypot(row[2].as_f64().unwrap() - s.y))
             .fold(0.0, f64::max);
         out.push((
-            format!("{} {}", sc["scenario_type"].as_str().unwrap(), &sc["token"].as_str().unwrap()[..8]),
+            format!(
+                "{} {}",
+                sc["scenario_type"].as_str().unwrap(),
+                &sc["token"].as_str().unwrap()[..8]
+            ),
             gap,
             run["score"].as_f64().unwrap(),
             r.cls,

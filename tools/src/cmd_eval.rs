@@ -26,6 +26,8 @@ pub struct EvalArgs {
 enum EvalCmd {
     /// Non-reactive closed-loop simulation (15 s at 10 Hz, LQR + bicycle) with the CLS-NR metrics.
     ClosedLoop(ClosedLoopArgs),
+    /// carp's metrics on the devkit harness's rollouts, per metric, and carp's rollouts exported.
+    DevkitParity(crate::cmd_devkit::DevkitParityArgs),
     /// Open-loop metrics of a trained checkpoint on the validation split of a cache.
     OpenLoop(crate::cmd_eval_open::OpenLoopArgs),
 }
@@ -78,6 +80,7 @@ impl ClosedLoopArgs {
 pub fn run(a: EvalArgs) -> Result<()> {
     match a.cmd {
         EvalCmd::ClosedLoop(c) => closed_loop(c),
+        EvalCmd::DevkitParity(d) => crate::cmd_devkit::run(d),
         EvalCmd::OpenLoop(o) => crate::cmd_eval_open::run(o),
     }
 }

@@ -2,6 +2,7 @@
 
 mod bench;
 mod cmd_cache;
+mod cmd_devkit;
 mod cmd_eval;
 mod cmd_eval_open;
 mod cmd_export;

@@ -182,9 +182,20 @@ fn comfort_even_window_is_scipys() {
     // scipy 1.9.3 `savgol_filter(y, 8, 2)` on y = 0.3 i² − 2 i + 1, i = 0..19: the interior is
     // the window polynomial at the half-sample centre i + 0.5, the first/last 4 samples the
     // end windows' polynomial at the sample (values printed by scipy).
-    let y: Vec<f64> = (0..20).map(|i| 0.3 * (i * i) as f64 - 2.0 * i as f64 + 1.0).collect();
+    let y: Vec<f64> = (0..20)
+        .map(|i| 0.3 * (i * i) as f64 - 2.0 * i as f64 + 1.0)
+        .collect();
     let s = savgol(&y, 8, 2, 0, 1.0);
-    for (i, want) in [(0, 1.0), (3, -2.3), (4, -1.925), (5, -0.925), (10, 13.075), (15, 42.075), (16, 45.8), (19, 71.3)] {
+    for (i, want) in [
+        (0, 1.0),
+        (3, -2.3),
+        (4, -1.925),
+        (5, -0.925),
+        (10, 13.075),
+        (15, 42.075),
+        (16, 45.8),
+        (19, 71.3),
+    ] {
         assert!((s[i] - want).abs() < 1e-9, "i={i}: {} vs {want}", s[i]);
     }
 }

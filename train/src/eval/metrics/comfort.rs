@@ -144,7 +144,13 @@ pub fn unwrap(h: &[f64]) -> Vec<f64> {
 
 /// Computes the signals from the devkit's raw accelerations (centre longitudinal, centre
 /// lateral, rear-axle magnitude) and headings at mean step `dt`.
-pub fn comfort_signals(lon: &[f64], lat: &[f64], mag: &[f64], heading: &[f64], dt: f64) -> ComfortSignals {
+pub fn comfort_signals(
+    lon: &[f64],
+    lat: &[f64],
+    mag: &[f64],
+    heading: &[f64],
+    dt: f64,
+) -> ComfortSignals {
     let lon_s = round8(savgol(lon, 8, 2, 0, dt));
     let lat_s = round8(savgol(lat, 8, 2, 0, dt));
     let mag_s = round8(savgol(mag, 8, 2, 0, dt));

@@ -27,7 +27,11 @@ fn current_route_objects(map: &MapQuery<'_>, p: Point2) -> Vec<LaneRef> {
 }
 
 fn with_candidates(map: &MapQuery<'_>, p: Point2, cands: &[LaneRef]) -> Vec<LaneRef> {
-    let mut out: Vec<LaneRef> = cands.iter().copied().filter(|r| contains(map, *r, p)).collect();
+    let mut out: Vec<LaneRef> = cands
+        .iter()
+        .copied()
+        .filter(|r| contains(map, *r, p))
+        .collect();
     if out.is_empty() && cands.len() == 1 {
         out = map
             .successors(cands[0])
@@ -82,10 +86,9 @@ fn outgoing(map: &MapQuery<'_>, objs: &[LaneRef]) -> BTreeSet<LaneRef> {
 fn incoming(map: &MapQuery<'_>, objs: &[LaneRef]) -> BTreeSet<LaneRef> {
     objs.iter()
         .flat_map(|o| match o {
-            LaneRef::Lane(f) => map
-                .map
-                .lane(*f)
-                .map_or(Vec::new(), |l| l.incoming.iter().map(|c| LaneRef::Connector(*c)).collect()),
+            LaneRef::Lane(f) => map.map.lane(*f).map_or(Vec::new(), |l| {
+                l.incoming.iter().map(|c| LaneRef::Connector(*c)).collect()
+            }),
             LaneRef::Connector(f) => map
                 .map
                 .connector(*f)

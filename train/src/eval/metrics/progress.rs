@@ -98,11 +98,14 @@ fn remove_extra_lane_connectors(map: &MapQuery<'_>, route: Vec<Vec<LaneRef>>) ->
             continue;
         }
         if let Some(LaneRef::Lane(f)) = rev[ind - 1].first().copied() {
-            let incoming: Vec<LaneRef> = map
-                .map
-                .lane(f)
-                .map_or(Vec::new(), |l| l.incoming.iter().map(|c| LaneRef::Connector(*c)).collect());
-            let keep: Vec<LaneRef> = cur.iter().copied().filter(|o| incoming.contains(o)).collect();
+            let incoming: Vec<LaneRef> = map.map.lane(f).map_or(Vec::new(), |l| {
+                l.incoming.iter().map(|c| LaneRef::Connector(*c)).collect()
+            });
+            let keep: Vec<LaneRef> = cur
+                .iter()
+                .copied()
+                .filter(|o| incoming.contains(o))
+                .collect();
             if !keep.is_empty() {
                 rev[ind] = keep;
             }
@@ -132,8 +135,9 @@ pub fn get_route(map: &MapQuery<'_>, poses: &[Point2]) -> Vec<Vec<LaneRef>> {
                     .iter()
                     .copied()
                     .filter(|o| {
-                        map.polygon(*o)
-                            .is_some_and(|poly| point_polygon_distance(p, poly) < PROXIMAL_CONNECTOR_DIST)
+                        map.polygon(*o).is_some_and(|poly| {
+                            point_polygon_distance(p, poly) < PROXIMAL_CONNECTOR_DIST
+                        })
                     })
                     .collect();
                 if !near.is_empty() {

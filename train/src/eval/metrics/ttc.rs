@@ -75,8 +75,7 @@ fn ttc_at_step(
                 return false;
             }
             let ang = relative_angle(ego.x, ego.y, ego.heading, a.bx.x, a.bx.y);
-            ang < AHEAD_ANGLE_DEG.to_radians()
-                || (wide && !(ang > BEHIND_ANGLE_DEG.to_radians()))
+            ang < AHEAD_ANGLE_DEG.to_radians() || (wide && !(ang > BEHIND_ANGLE_DEG.to_radians()))
         })
         .collect();
     if tracks.is_empty() || speed <= STOPPED_SPEED {
@@ -89,12 +88,21 @@ fn ttc_at_step(
     );
     let ego_swept = swept(&fp, edx, edy);
     // Devkit: static objects (not `Agent`) move at 0.
-    let moving = |c: Category| matches!(c, Category::Vehicle | Category::Pedestrian | Category::Bicycle);
+    let moving = |c: Category| {
+        matches!(
+            c,
+            Category::Vehicle | Category::Pedestrian | Category::Bicycle
+        )
+    };
     let mut rel: Vec<(OrientedBox, f64, f64)> = tracks
         .iter()
         .map(|a| {
             let v = if moving(a.category) { a.speed } else { 0.0 };
-            (a.bx, a.bx.heading.cos() * v * TIME_STEP, a.bx.heading.sin() * v * TIME_STEP)
+            (
+                a.bx,
+                a.bx.heading.cos() * v * TIME_STEP,
+                a.bx.heading.sin() * v * TIME_STEP,
+            )
         })
         .filter(|(b, dx, dy)| ego_swept.intersects(&swept(b, *dx, *dy)))
         .collect();

@@ -1,0 +1,263 @@
+//! `carp eval devkit-parity`: carp's closed-loop metrics on the devkit's own rollouts (the
+//! fixtures of `scripts/devkit/closed_loop.py`), per metric against the devkit's values, and
+//! carp's rollouts of the same scenarios exported for the harness to score (issue 10).
+
+use anyhow::{Context, Result, bail};
+use carp_ingest::log::LogData;
+use carp_ingest::map::{MapModel, read_map, resolve_map};
+use carp_train::eval::MetricScores;
+use carp_train::eval::map_query::MapQuery;
+use carp_train::eval::metrics::{MetricInput, evaluate};
+use carp_train::eval::sim::{expert_state, frame_agents, window_frames};
+use carp_train::eval::{ScenarioSpec, SimConfig, VehicleParams, VehicleState, simulate};
+use clap::Args;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `carp eval devkit-parity`.
+#[derive(Args)]
+pub struct DevkitParityArgs {
+    /// Harness output (`closed_loop.py simulate` or `score`), plain JSON.
+    #[arg(long)]
+    pub fixture: PathBuf,
+    /// `carp synth --out` folders the fixture's scenarios come from (repeat).
+    #[arg(long, required = true)]
+    pub synth: Vec<PathBuf>,
+    /// Metric tolerance.
+    #[arg(long, default_value_t = 1e-3)]
+    pub tol: f64,
+    /// Also write carp's own rollouts (expert, idm, cv) of the fixture's scenarios here, in
+    /// the harness's `score --rollouts` format.
+    #[arg(long)]
+    pub export: Option<PathBuf>,
+}
+
+fn metric_map(s: &MetricScores) -> BTreeMap<&'static str, f64> {
+    BTreeMap::from([
+        ("no_ego_at_fault_collisions", s.no_ego_at_fault_collisions),
+        ("drivable_area_compliance", s.drivable_area_compliance),
+        ("ego_is_making_progress", s.ego_is_making_progress),
+        (
+            "driving_direction_compliance",
+            s.driving_direction_compliance,
+        ),
+        (
+            "ego_progress_along_expert_route",
+            s.ego_progress_along_expert_route,
+        ),
+        (
+            "time_to_collision_within_bound",
+            s.time_to_collision_within_bound,
+        ),
+        ("speed_limit_compliance", s.speed_limit_compliance),
+        ("ego_is_comfortable", s.ego_is_comfortable),
+    ])
+}
+
+/// A devkit ego row `[t_us, x, y, heading, vx, vy, ax, ay, steer, yaw_rate, yaw_accel, steer_rate]`.
+fn row_state(r: &serde_json::Value, t0: i64) -> Result<VehicleState> {
+    let f = |i: usize| r[i].as_f64().context("ego row: not a number");
+    Ok(VehicleState {
+        t: (r[0].as_i64().context("ego row time")? - t0) as f64 * 1e-6,
+        x: f(1)?,
+        y: f(2)?,
+        heading: f(3)?,
+        v: f(4)?,
+        accel: f(6)?,
+        steer: f(8)?,
+        yaw_rate: f(9)?,
+        yaw_accel: f(10)?,
+    })
+}
+
+/// Runs `carp eval devkit-parity`.
+pub fn run(a: DevkitParityArgs) -> Result<()> {
+    let text =
+        std::fs::read_to_string(&a.fixture).with_context(|| format!("{}", a.fixture.display()))?;
+    let fx: serde_json::Value = serde_json::from_str(&text)?;
+    let mut logs: BTreeMap<String, (LogData, String)> = BTreeMap::new();
+    let mut maps: BTreeMap<String, MapModel> = BTreeMap::new();
+    for dir in &a.synth {
+        let mut dbs: Vec<PathBuf> = std::fs::read_dir(dir.join("data"))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "db"))
+            .collect();
+        dbs.sort();
+        let mut loc = None;
+        for db in dbs {
+            let log = carp_ingest::log::read_any(&db)?;
+            loc = Some(log.meta.map_name.clone());
+            logs.insert(log.meta.log_name.clone(), (log, String::new()));
+        }
+        let Some(loc) = loc else { continue };
+        for (_, v) in logs.iter_mut().filter(|(_, v)| v.1.is_empty()) {
+            v.1 = loc.clone();
+        }
+        let src = resolve_map(&dir.join("maps"), &loc)?;
+        maps.insert(
+            loc.clone(),
+            read_map(&src.gpkg, &src.location, &src.version)?,
+        );
+    }
+    let cfg = SimConfig::default();
+    let (mut checked, mut bad) = (0usize, 0usize);
+    let mut per_metric: BTreeMap<String, (usize, f64)> = BTreeMap::new();
+    let mut export = Vec::new();
+    let mut carp_secs = Vec::new();
+    println!("scenario | planner | devkit score | carp metrics on the same rollout");
+    for sc in fx["scenarios"]
+        .as_array()
+        .context("fixture: no scenarios")?
+    {
+        let token = sc["token"].as_str().context("token")?;
+        let name = sc["log_name"].as_str().context("log_name")?;
+        let Some((log, loc)) = logs.get(name) else {
+            bail!("log {name} is not in the --synth folders");
+        };
+        let frame = log
+            .frames
+            .iter()
+            .position(|f| f.token.hex() == token)
+            .with_context(|| format!("token {token} not in {name}"))?;
+        let spec = ScenarioSpec::at_frame(log, frame, sc["scenario_type"].as_str().unwrap_or(""));
+        let frames = window_frames(log, frame, &cfg)?;
+        let t0 = log.frames[frames[0]].timestamp_us;
+        let q = MapQuery::new(&maps[loc]);
+        let expert: Vec<VehicleState> = frames
+            .iter()
+            .map(|&f| expert_state(log, f, (log.frames[f].timestamp_us - t0) as f64 * 1e-6))
+            .collect();
+        for (key, run) in sc["runs"].as_object().context("runs")? {
+            let Some(rows) = run["ego"].as_array() else {
+                continue;
+            };
+            if run.get("metrics").is_none() {
+                continue;
+            }
+            let ego: Vec<VehicleState> = rows
+                .iter()
+                .map(|r| row_state(r, t0))
+                .collect::<Result<_>>()?;
+            let agents: Vec<_> = frames[..ego.len().min(frames.len())]
+                .iter()
+                .map(|&f| frame_agents(log, f))
+                .collect();
+            let rep = evaluate(&MetricInput {
+                map: &q,
+                params: VehicleParams::PACIFICA,
+                ego: &ego[..agents.len()],
+                expert: &expert,
+                agents: &agents,
+            });
+            let mut diffs = Vec::new();
+            for (m, v) in metric_map(&rep.scores) {
+                let dv = run["metrics"][m].as_f64().unwrap_or(f64::NAN);
+                checked += 1;
+                let e = per_metric.entry(m.to_string()).or_default();
+                if (v - dv).abs() > a.tol || dv.is_nan() {
+                    bad += 1;
+                    e.0 += 1;
+                    e.1 = e.1.max((v - dv).abs());
+                    diffs.push(format!("{m} carp {v:.3} devkit {dv:.3}"));
+                }
+            }
+            println!(
+                "{} {} | {key} | {:.4} | carp {:.4} | {}",
+                sc["scenario_type"].as_str().unwrap_or(""),
+                &token[..8],
+                run["score"].as_f64().unwrap_or(f64::NAN),
+                rep.scores.cls(),
+                if diffs.is_empty() {
+                    "all 8 metrics match".to_string()
+                } else {
+                    diffs.join("; ")
+                }
+            );
+        }
+        if a.export.is_some() {
+            let mut runs = serde_json::Map::new();
+            for name in ["expert", "idm", "cv"] {
+                let t = Instant::now();
+                let r = match name {
+                    "expert" => simulate(
+                        log,
+                        &q,
+                        &spec,
+                        &mut carp_train::eval::planners::log_replay,
+                        &cfg,
+                    )?,
+                    "cv" => simulate(
+                        log,
+                        &q,
+                        &spec,
+                        &mut carp_train::eval::planners::constant_velocity,
+                        &cfg,
+                    )?,
+                    _ => {
+                        let c = carp_train::eval::planners::IdmConfig::default();
+                        simulate(
+                            log,
+                            &q,
+                            &spec,
+                            &mut |i: &carp_train::eval::PlannerInput<'_>| {
+                                carp_train::eval::planners::idm(i, &c)
+                            },
+                            &cfg,
+                        )?
+                    }
+                };
+                carp_secs.push(t.elapsed().as_secs_f64());
+                let rows: Vec<serde_json::Value> = r
+                    .ego
+                    .iter()
+                    .zip(&frames)
+                    .map(|(s, &f)| {
+                        serde_json::json!([
+                            log.frames[f].timestamp_us,
+                            s.x,
+                            s.y,
+                            s.heading,
+                            s.v,
+                            0.0,
+                            s.accel,
+                            0.0,
+                            s.steer,
+                            s.yaw_rate,
+                            s.yaw_accel,
+                            0.0
+                        ])
+                    })
+                    .collect();
+                runs.insert(
+                    format!("nr/{name}"),
+                    serde_json::json!({"ego": rows, "carp_score": r.cls}),
+                );
+            }
+            export.push(serde_json::json!({
+                "token": token, "log_name": name, "scenario_type": sc["scenario_type"], "runs": runs
+            }));
+        }
+    }
+    println!(
+        "{bad} of {checked} metric values differ by more than {}",
+        a.tol
+    );
+    for (m, (n, d)) in &per_metric {
+        println!("  {m}: {n} differ (max |diff| {d:.4})");
+    }
+    if let Some(p) = a.export {
+        let tmp = p.with_extension("tmp");
+        std::fs::write(
+            &tmp,
+            serde_json::to_string(&serde_json::json!({"scenarios": export}))?,
+        )?;
+        std::fs::rename(&tmp, &p)?;
+        let mean = carp_secs.iter().sum::<f64>() / carp_secs.len().max(1) as f64;
+        println!(
+            "carp: {} runs, {mean:.3} s per scenario run (sim + metrics)",
+            carp_secs.len()
+        );
+    }
+    Ok(())
+}
