@@ -549,6 +549,29 @@ def cmd_merge(a: argparse.Namespace) -> None:
     print(f"merged {len(out['scenarios'])} scenarios")
 
 
+def cmd_compare(a: argparse.Namespace) -> None:
+    """Table of devkit vs carp simulations: per scenario and planner the devkit's score, carp's
+    score (carp's own metrics on carp's rollout) and the largest rear-axle position gap."""
+    dk = {s["token"]: s for s in load_json(Path(a.devkit))["scenarios"]}
+    cp = load_json(Path(a.carp))["scenarios"]
+    print("| scenario | planner | devkit score | carp score | max gap [m] |")
+    print("|---|---|---|---|---|")
+    for c in cp:
+        d = dk.get(c["token"])
+        if d is None:
+            continue
+        for key, run in sorted(c["runs"].items()):
+            dr = d["runs"].get(key, {})
+            if "ego" not in dr:
+                print(f"| {d['scenario_type']} {c['token'][:8]} | {key} | devkit failed | {run['carp_score']:.3f} | |")
+                continue
+            gap = max(math.hypot(x[1] - y[1], x[2] - y[2]) for x, y in zip(dr["ego"], run["ego"]))
+            print(
+                f"| {d['location'][3:]} {d['scenario_type']} {c['token'][:8]} | {key} | {dr['score']:.3f} | "
+                f"{run['carp_score']:.3f} | {gap:.2f} |"
+            )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -562,11 +585,14 @@ def main() -> None:
             p.add_argument("--modes", default="nr,r")
         else:
             p.add_argument("--rollouts", required=True)
+    c = sub.add_parser("compare")
+    c.add_argument("--devkit", required=True)
+    c.add_argument("--carp", required=True)
     m = sub.add_parser("merge")
     m.add_argument("--out", required=True)
     m.add_argument("inputs", nargs="+")
     a = ap.parse_args()
-    {"simulate": cmd_simulate, "score": cmd_score, "merge": cmd_merge}[a.cmd](a)
+    {"simulate": cmd_simulate, "score": cmd_score, "merge": cmd_merge, "compare": cmd_compare}[a.cmd](a)
 
 
 if __name__ == "__main__":
