@@ -74,8 +74,12 @@ fn ttc_at_step(
             if collided.contains(&a.track) {
                 return false;
             }
+            // NaN angle: neither ahead nor behind (devkit numpy comparisons are False).
             let ang = relative_angle(ego.x, ego.y, ego.heading, a.bx.x, a.bx.y);
-            ang < AHEAD_ANGLE_DEG.to_radians() || (wide && !(ang > BEHIND_ANGLE_DEG.to_radians()))
+            ang < AHEAD_ANGLE_DEG.to_radians()
+                || (wide
+                    && ang.partial_cmp(&BEHIND_ANGLE_DEG.to_radians())
+                        != Some(std::cmp::Ordering::Greater))
         })
         .collect();
     if tracks.is_empty() || speed <= STOPPED_SPEED {
