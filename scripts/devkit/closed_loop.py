@@ -458,7 +458,7 @@ def cmd_simulate(a: argparse.Namespace) -> None:
     result = {"devkit_commit": DEVKIT_COMMIT, "scenarios": []}
     planners = a.planners.split(",")
     modes = a.modes.split(",")
-    for root, loc, s in all_scenarios([Path(p) for p in a.synth], a.per_location):
+    for root, loc, s in all_scenarios([Path(p) for p in a.synth], a.per_location)[a.skip :]:
         sc = make_scenario(root, loc, s)
         n = sc.get_number_of_iterations()
         entry = {
@@ -583,6 +583,7 @@ def main() -> None:
         if name == "simulate":
             p.add_argument("--planners", default="expert,idm,cv")
             p.add_argument("--modes", default="nr,r")
+            p.add_argument("--skip", type=int, default=0, help="skip the first K picked scenarios (resume)")
         else:
             p.add_argument("--rollouts", required=True)
     c = sub.add_parser("compare")

@@ -130,11 +130,12 @@ fn case<'a>(d: &'a Data, sc: &serde_json::Value) -> Case<'a> {
         .unwrap_or_else(|| panic!("token {token} not in {}", log.meta.log_name));
     let spec = ScenarioSpec::at_frame(log, frame, sc["scenario_type"].as_str().unwrap());
     let frames = window_frames(log, spec.frame, &SimConfig::default()).unwrap();
+    let t0 = log.frames[frames[0]].timestamp_us;
     Case {
         log,
         map: &d.maps[loc],
         frames,
-        t0: log.frames[frames[0]].timestamp_us,
+        t0,
     }
 }
 
@@ -162,7 +163,12 @@ fn metric_map(s: &MetricScores) -> BTreeMap<&'static str, f64> {
 
 /// Scores the ego rows of a devkit run with carp's metrics; returns (metric scores, scenario score).
 fn carp_scores(c: &Case<'_>, rows: &[serde_json::Value]) -> (BTreeMap<&'static str, f64>, f64) {
-    let ego: Vec<VehicleState> = rows.iter().map(|r| row_state(r, c.t0)).collect();
+    // The devkit's history holds N−1 iterations; score as many of the given states.
+    let ego: Vec<VehicleState> = rows
+        .iter()
+        .take(c.frames.len() - 1)
+        .map(|r| row_state(r, c.t0))
+        .collect();
     let expert: Vec<VehicleState> = c
         .frames
         .iter()
@@ -233,8 +239,10 @@ fn scenario_window_is_the_devkits() {
     let scenarios = fx["scenarios"].as_array().unwrap();
     // 14 scenarios from 3 locations were generated in the time the devkit had (see README).
     assert!(scenarios.len() >= 12, "{} scenarios", scenarios.len());
-    let locations: std::collections::BTreeSet<&str> =
-        scenarios.iter().filter_map(|s| s["location"].as_str()).collect();
+    let locations: std::collections::BTreeSet<&str> = scenarios
+        .iter()
+        .filter_map(|s| s["location"].as_str())
+        .collect();
     assert_eq!(locations.len(), 3, "{locations:?}");
     for sc in scenarios {
         let c = case(d, sc);

@@ -139,14 +139,16 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
                 .iter()
                 .map(|r| row_state(r, t0))
                 .collect::<Result<_>>()?;
-            let agents: Vec<_> = frames[..ego.len().min(frames.len())]
+            // The devkit's history holds N−1 iterations; score as many of the given states.
+            let ego = &ego[..ego.len().min(frames.len() - 1)];
+            let agents: Vec<_> = frames[..ego.len()]
                 .iter()
                 .map(|&f| frame_agents(log, f))
                 .collect();
             let rep = evaluate(&MetricInput {
                 map: &q,
                 params: VehicleParams::PACIFICA,
-                ego: &ego[..agents.len()],
+                ego,
                 expert: &expert,
                 agents: &agents,
             });
