@@ -325,11 +325,12 @@ fn driving_direction_thresholds() {
         );
         assert_eq!(r.score, want);
     }
-    // 1.9 m back spread over 2 s is < 2 m in every 1 s window, even though 3 m total.
+    // 3 m back spread over 2 s is < 2 m in every window. Devkit quirk: a window sums the
+    // current and the previous int(1 s / dt) = 10 movements, 11 × 0.15 m = 1.65 m.
     let e = lane_run(&[-0.15; 20]);
     let agents = vec![vec![]; e.len()];
     let r = driving_direction_compliance(&input(&q, &e, &agents), &statuses(&q, &e), 0.1);
-    assert!((r.max_backward - 1.5).abs() < 1e-9);
+    assert!((r.max_backward - 1.65).abs() < 1e-9, "{}", r.max_backward);
     assert_eq!(r.score, 1.0);
 }
 

@@ -70,7 +70,10 @@ fn expert_replay_on_straight_road_scores_one() {
         ),
         (1.0, 1.0, 1.0)
     );
-    assert!(r.cls > 0.999, "{} {s:?}", r.cls);
+    // Devkit quirk: the history holds N−1 iterations while the expert spans N, so a perfect
+    // expert run makes 149 of the expert's 150 m: progress 149/150, CLS (5·149/150 + 11)/16.
+    let want = (5.0 * 149.0 / 150.0 + 11.0) / 16.0;
+    assert!((r.cls - want).abs() < 1e-3, "{} {s:?}", r.cls);
     // The tracked ego stays on the expert: 150 m in 15 s.
     let last = r.ego.last().unwrap();
     assert!(
@@ -208,7 +211,13 @@ fn parallel_runs_are_deterministic_and_ordered() {
     assert_eq!(lines[0], CSV_HEADER);
     assert_eq!(lines.len(), 4);
     // CV on the straight road is the expert; on the turn it leaves the road.
-    assert!(r1[0].cls > 0.999 && r1[1].cls < 0.5);
+    // (0.997: the devkit's N−1 history makes an exact expert run score 0.9979.)
+    assert!(
+        r1[0].cls > 0.997 && r1[1].cls < 0.5,
+        "{} {}",
+        r1[0].cls,
+        r1[1].cls
+    );
     let sm = summary(&r1);
     assert!((sm.final_score - (r1[0].cls + r1[1].cls + r1[2].cls) / 3.0).abs() < 1e-12);
     assert_eq!(sm.per_type[0].2, 2);
