@@ -177,8 +177,32 @@ fn comfort_savgol_matches_classic_coefficients() {
     }
 }
 
+#[test]
+fn comfort_even_window_is_scipys() {
+    // scipy 1.9.3 `savgol_filter(y, 8, 2)` on y = 0.3 i² − 2 i + 1, i = 0..19: the interior is
+    // the window polynomial at the half-sample centre i + 0.5, the first/last 4 samples the
+    // end windows' polynomial at the sample (values printed by scipy).
+    let y: Vec<f64> = (0..20)
+        .map(|i| 0.3 * (i * i) as f64 - 2.0 * i as f64 + 1.0)
+        .collect();
+    let s = savgol(&y, 8, 2, 0, 1.0);
+    for (i, want) in [
+        (0, 1.0),
+        (3, -2.3),
+        (4, -1.925),
+        (5, -0.925),
+        (10, 13.075),
+        (15, 42.075),
+        (16, 45.8),
+        (19, 71.3),
+    ] {
+        assert!((s[i] - want).abs() < 1e-9, "i={i}: {} vs {want}", s[i]);
+    }
+}
+
 fn comfortable(lon: &[f64], lat: &[f64], heading: &[f64]) -> bool {
-    signals_comfortable(&comfort_signals(lon, lat, heading, 0.1))
+    let mag: Vec<f64> = lon.iter().zip(lat).map(|(a, b)| a.hypot(*b)).collect();
+    signals_comfortable(&comfort_signals(lon, lat, &mag, heading, 0.1))
 }
 
 #[test]
@@ -232,13 +256,13 @@ fn ttc_with_braking_lead() {
     ];
     let inp = input(&q, &e, &agents);
     let st = statuses(&q, &e);
-    let r = time_to_collision_within_bound(&inp, &st, &[]);
+    let r = time_to_collision_within_bound(&inp, &st, &[], &[]);
     assert!(r.ttc[0].is_infinite());
     assert!((r.ttc[1] - 1.3).abs() < 1e-9, "{:?}", r.ttc);
     assert!((r.ttc[2] - 0.7).abs() < 1e-9, "{:?}", r.ttc);
     assert_eq!(r.score, 0.0);
     // Only the first two frames: TTC 1.3 > 0.95 → passes.
-    let r2 = time_to_collision_within_bound(&input(&q, &e[..2], &agents[..2]), &st[..2], &[]);
+    let r2 = time_to_collision_within_bound(&input(&q, &e[..2], &agents[..2]), &st[..2], &[], &[]);
     assert_eq!(r2.score, 1.0);
     // A car at bearing 40° crossing southwards at 5 m/s: boxes would overlap from
     // t ≈ 0.713 s (its y-range reaches ego's) to 1.01 s (ego's rear passes x = 7).
@@ -256,7 +280,7 @@ fn ttc_with_braking_lead() {
         speed: 5.0,
     }]];
     // Inside one lane only tracks within 30° count: ignored.
-    let r3 = time_to_collision_within_bound(&input(&q, &e[..1], &crossing), &st[..1], &[]);
+    let r3 = time_to_collision_within_bound(&input(&q, &e[..1], &crossing), &st[..1], &[], &[]);
     assert!(r3.ttc[0].is_infinite());
     // In an intersection tracks within 150° count: TTC = 0.8 s.
     let mut imap = straight_map();
@@ -269,7 +293,7 @@ fn ttc_with_braking_lead() {
     let iq = MapQuery::new(&imap);
     let ist = statuses(&iq, &e[..1]);
     assert!(ist[0].in_intersection);
-    let r4 = time_to_collision_within_bound(&input(&iq, &e[..1], &crossing), &ist, &[]);
+    let r4 = time_to_collision_within_bound(&input(&iq, &e[..1], &crossing), &ist, &[], &[]);
     assert!((r4.ttc[0] - 0.8).abs() < 1e-9, "{:?}", r4.ttc);
 }
 
@@ -301,11 +325,12 @@ fn driving_direction_thresholds() {
         );
         assert_eq!(r.score, want);
     }
-    // 1.9 m back spread over 2 s is < 2 m in every 1 s window, even though 3 m total.
+    // 3 m back spread over 2 s is < 2 m in every window. Devkit quirk: a window sums the
+    // current and the previous int(1 s / dt) = 10 movements, 11 × 0.15 m = 1.65 m.
     let e = lane_run(&[-0.15; 20]);
     let agents = vec![vec![]; e.len()];
     let r = driving_direction_compliance(&input(&q, &e, &agents), &statuses(&q, &e), 0.1);
-    assert!((r.max_backward - 1.5).abs() < 1e-9);
+    assert!((r.max_backward - 1.65).abs() < 1e-9, "{}", r.max_backward);
     assert_eq!(r.score, 1.0);
 }
 

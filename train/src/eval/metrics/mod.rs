@@ -6,6 +6,7 @@ pub mod collisions;
 pub mod comfort;
 pub mod drivable_area;
 pub mod driving_direction;
+pub mod lanes;
 pub mod progress;
 pub mod speed_limit;
 pub mod ttc;
@@ -118,17 +119,24 @@ pub struct MetricReport {
 
 /// Runs all eight metrics on one run.
 pub fn evaluate(input: &MetricInput<'_>) -> MetricReport {
+    let common = lanes::in_common_or_connected(input);
     let status: Vec<EgoMapStatus> = input
         .ego
         .iter()
-        .map(|s| ego_map_status(input.map, &input.params, s))
+        .zip(&common)
+        .map(|(s, c)| EgoMapStatus {
+            // Devkit: "in multiple lanes or non-drivable area" = not in common/connected lanes.
+            multiple_lanes_or_off_lane: !c,
+            ..ego_map_status(input.map, &input.params, s)
+        })
         .collect();
     let dt = mean_dt(input.ego).max(1e-6);
     let col = collisions::no_at_fault_collisions(input, &status);
     let da = drivable_area::drivable_area_compliance(input);
     let dd = driving_direction::driving_direction_compliance(input, &status, dt);
     let pr = progress::progress_metrics(input);
-    let tt = ttc::time_to_collision_within_bound(input, &status, &col.at_fault_steps);
+    let contacts: Vec<(usize, u32)> = col.collisions.iter().map(|c| (c.step, c.track)).collect();
+    let tt = ttc::time_to_collision_within_bound(input, &status, &col.at_fault_steps, &contacts);
     let sl = speed_limit::speed_limit_compliance(input, &status);
     let (cs, comfort_score) = comfort::ego_is_comfortable(input);
     let scores = aggregate::MetricScores {
