@@ -233,10 +233,21 @@ impl Cache {
     }
 
     /// Runs `carp verify` on the cache; returns the report as JSON text.
-    #[pyo3(signature = (deep=None, seed=0))]
-    fn verify_json(&self, py: Python<'_>, deep: Option<usize>, seed: u64) -> PyResult<String> {
+    #[pyo3(signature = (deep=None, seed=0, allow_failures=0))]
+    fn verify_json(
+        &self,
+        py: Python<'_>,
+        deep: Option<usize>,
+        seed: u64,
+        allow_failures: u64,
+    ) -> PyResult<String> {
         let dir = self.dir.clone();
-        let r = py.detach(move || carp_cache::verify(&dir, VerifyOptions { deep, seed }));
+        let opts = VerifyOptions {
+            deep,
+            seed,
+            allow_failures,
+        };
+        let r = py.detach(move || carp_cache::verify(&dir, opts));
         serde_json::to_string(&r).map_err(|e| PyValueError::new_err(e.to_string()))
     }
 

@@ -44,9 +44,20 @@ pub struct ClosedLoopArgs {
     /// Planners to run, comma-separated: expert, cv (constant velocity), idm.
     #[arg(long, default_value = "expert,cv,idm")]
     pub planners: String,
-    /// Scenarios at most (spread over logs and types, 15 s apart within a log).
+    /// Scenarios at most (spread over logs and types, 15 s apart within a log; with
+    /// `--filter`, the first ones of the filter's list in (log, time) order).
     #[arg(long, default_value_t = 24)]
     pub max_scenarios: usize,
+    /// Devkit-format scenario filter: the scenarios are those the devkit's scenario builder
+    /// selects with it from every lidar_pc of the index's logs (not the index's own rows).
+    #[arg(long)]
+    pub filter: Option<PathBuf>,
+    /// Devkit splitter YAML resolving the filter's `${splitter.log_splits.<split>}`.
+    #[arg(long)]
+    pub splitter: Option<PathBuf>,
+    /// Devkit scenario-mapping YAML for the filter's window-based steps.
+    #[arg(long)]
+    pub scenario_mapping: Option<PathBuf>,
     /// Query the planner at 1 Hz instead of 10 Hz.
     #[arg(long)]
     pub one_hz: bool,
@@ -136,11 +147,20 @@ impl Scenarios {
         if picked.is_empty() {
             bail!("{}: the index has no scenarios", index.display());
         }
+        Self::from_rows(&picked, maps_root)
+    }
+
+    /// Reads the logs and maps of these scenario rows (each once).
+    pub fn from_rows(picked: &[IndexRow], maps_root: &Path) -> Result<Self> {
+        if picked.is_empty() {
+            bail!("no scenarios to simulate");
+        }
         let mut logs: BTreeMap<String, LogData> = BTreeMap::new();
         let mut maps: BTreeMap<String, MapModel> = BTreeMap::new();
-        for r in &picked {
+        for r in picked {
             if !logs.contains_key(&r.log_name) {
-                let log = carp_ingest::log::read_any(Path::new(&r.db_path))?;
+                let log = carp_ingest::log::read_any(Path::new(&r.db_path))
+                    .with_context(|| format!("reading log {} (db_path in the index)", r.db_path))?;
                 logs.insert(r.log_name.clone(), log);
             }
             if !maps.contains_key(&r.location) {
@@ -280,8 +300,52 @@ fn sim_config(one_hz: bool) -> SimConfig {
     }
 }
 
+/// The scenario list the devkit's scenario builder makes with `filter` from the logs named
+/// by the index (every lidar_pc a candidate, spacing 1), in (log, time) order; logs that cannot
+/// be read are reported and skipped.
+fn filtered_scenarios(a: &ClosedLoopArgs, filter_path: &Path) -> Result<Vec<IndexRow>> {
+    let mut filter = crate::cmd_ingest::load_filter(Some(filter_path), a.splitter.as_deref())?;
+    if let Some(p) = &a.scenario_mapping {
+        filter.scenario_mapping = Some(
+            carp_ingest::index::ScenarioMapping::from_yaml_file(p)
+                .with_context(|| "reading --scenario-mapping")?,
+        );
+    }
+    let rows = read_index(&a.index)
+        .with_context(|| format!("reading the scenario index {}", a.index.display()))?;
+    let dbs: Vec<PathBuf> = rows
+        .iter()
+        .map(|r| PathBuf::from(&r.db_path))
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    let report = carp_ingest::index::build_index(&dbs, &filter, 1);
+    for s in &report.skipped {
+        eprintln!("warning: skipped log [{}] {}", s.reason_code, s.message);
+    }
+    println!(
+        "filter {}: {} scenarios from {} logs ({} candidates)",
+        filter_path.display(),
+        report.rows.len(),
+        dbs.len() - report.skipped.len(),
+        report.counts.candidates
+    );
+    if report.rows.len() < a.max_scenarios {
+        println!(
+            "  found {} scenarios, fewer than the {} asked (--max-scenarios)",
+            report.rows.len(),
+            a.max_scenarios
+        );
+    }
+    Ok(report.rows.into_iter().take(a.max_scenarios).collect())
+}
+
 fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
-    let sc = Scenarios::load(&a.index, &a.maps, a.max_scenarios)?;
+    let sc = match &a.filter {
+        Some(f) => Scenarios::from_rows(&filtered_scenarios(&a, f)?, &a.maps)
+            .with_context(|| format!("scenarios of --filter {}", f.display()))?,
+        None => Scenarios::load(&a.index, &a.maps, a.max_scenarios)?,
+    };
     let cfg = sim_config(a.one_hz);
     let model = match &a.run {
         Some(run) => Some(crate::model_planner::ModelContext::load(

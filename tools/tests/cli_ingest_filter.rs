@@ -152,3 +152,94 @@ fn ingest_takes_devkit_filter_with_splitter_and_reports_each_stage() {
         "{err}"
     );
 }
+
+#[test]
+fn closed_loop_takes_a_devkit_filter_and_says_when_it_found_fewer() {
+    let dir = tempfile::tempdir().unwrap();
+    let synth = dir.path().join("synth");
+    ok(&[
+        "synth",
+        "--out",
+        s(&synth),
+        "--logs",
+        "1",
+        "--minutes",
+        "2",
+        "--seed",
+        "5",
+    ]);
+    let cache = dir.path().join("cache");
+    // The index keeps every 10th lidar_pc; the filter below picks two lidar_pcs between them,
+    // so its scenarios can only come from the logs' own lidar_pcs (spacing 1), not the index.
+    ok(&[
+        "ingest",
+        "--data",
+        s(&synth.join("data")),
+        "--maps",
+        s(&synth.join("maps")),
+        "--out",
+        s(&cache),
+    ]);
+    let all = dir.path().join("all");
+    ok(&[
+        "ingest",
+        "--data",
+        s(&synth.join("data")),
+        "--maps",
+        s(&synth.join("maps")),
+        "--out",
+        s(&all),
+        "--spacing",
+        "1",
+    ]);
+    let every = carp_ingest::index::read_index(&all.join("index.arrow")).unwrap();
+    let indexed: Vec<String> = carp_ingest::index::read_index(&cache.join("index.arrow"))
+        .unwrap()
+        .into_iter()
+        .map(|r| r.token)
+        .collect();
+    let picked: Vec<&str> = every
+        .iter()
+        .map(|r| r.token.as_str())
+        .filter(|t| !indexed.iter().any(|i| i == t))
+        .step_by(40)
+        .take(2)
+        .collect();
+    assert_eq!(picked.len(), 2);
+    let filter = dir.path().join("two.yaml");
+    std::fs::write(
+        &filter,
+        format!(
+            "_target_: nuplan.planning.scenario_builder.scenario_filter.ScenarioFilter\n\
+             _convert_: all\nscenario_tokens: [{}, {}]\n",
+            picked[0], picked[1]
+        ),
+    )
+    .unwrap();
+    let out_dir = dir.path().join("eval");
+    let out = ok(&[
+        "eval",
+        "closed-loop",
+        "--index",
+        s(&cache.join("index.arrow")),
+        "--maps",
+        s(&synth.join("maps")),
+        "--out",
+        s(&out_dir),
+        "--planners",
+        "cv",
+        "--filter",
+        s(&filter),
+        "--max-scenarios",
+        "5",
+    ]);
+    assert!(out.contains("2 scenarios"), "{out}");
+    assert!(out.contains("fewer than the 5 asked"), "{out}");
+    let csv = std::fs::read_to_string(out_dir.join("cv.csv")).unwrap();
+    let mut rows: Vec<&str> = csv.lines().skip(1).collect();
+    rows.sort();
+    assert_eq!(rows.len(), 2, "{csv}");
+    for t in &picked {
+        assert!(csv.contains(t), "{t} not simulated:\n{csv}");
+    }
+}

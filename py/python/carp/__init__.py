@@ -193,16 +193,18 @@ class Cache:
         """Samples in a split (``"train"``, ``"val"`` or ``"all"``)."""
         return self._native.split_samples(split, val_every)
 
-    def verify(self, deep=None, seed=0, raise_on_damage=True):
+    def verify(self, deep=None, seed=0, raise_on_damage=True, allow_failures=0):
         """Checks the cache's integrity exactly as ``carp verify`` (checksums, schema, ranges,
-        masks; with ``deep=N`` also N samples recomputed from the source logs).
+        masks; with ``deep=N`` also N samples recomputed from the source logs). As the CLI, a
+        cache with no samples, or with more than ``allow_failures`` failures recorded in its
+        manifest, is a problem too.
 
         Returns the report dict (``shards_checked``, ``rows_checked``, ``deep_checked``,
         ``problems``). On damage raises ``DamagedCacheError`` with the CLI's message
         (``"N problem(s) found in PATH"``, then one line per problem) unless
         ``raise_on_damage`` is False; the exception's ``problems`` attribute lists them.
         """
-        report = json.loads(self._native.verify_json(deep, seed))
+        report = json.loads(self._native.verify_json(deep, seed, allow_failures))
         problems = report["problems"]
         if problems and raise_on_damage:
             msg = f"{len(problems)} problem(s) found in {self.path}"
