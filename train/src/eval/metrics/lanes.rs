@@ -12,11 +12,14 @@ use crate::eval::geometry::point_in_polygon;
 use crate::eval::map_query::{LaneRef, MapQuery};
 use carp_ingest::map::Point2;
 
-fn contains(map: &MapQuery<'_>, r: LaneRef, p: Point2) -> bool {
+/// Whether the polygon of lane or connector `r` contains `p`.
+pub(super) fn contains(map: &MapQuery<'_>, r: LaneRef, p: Point2) -> bool {
     map.polygon(r).is_some_and(|poly| point_in_polygon(p, poly))
 }
 
-fn current_route_objects(map: &MapQuery<'_>, p: Point2) -> Vec<LaneRef> {
+/// The lane containing `p` (devkit `get_one_map_object`; the first one if several), else every
+/// connector containing it.
+pub(super) fn current_route_objects(map: &MapQuery<'_>, p: Point2) -> Vec<LaneRef> {
     let all = map.lanes_at(p);
     if let Some(l) = all.iter().find(|r| matches!(r, LaneRef::Lane(_))) {
         return vec![*l];
@@ -26,7 +29,8 @@ fn current_route_objects(map: &MapQuery<'_>, p: Point2) -> Vec<LaneRef> {
         .collect()
 }
 
-fn with_candidates(map: &MapQuery<'_>, p: Point2, cands: &[LaneRef]) -> Vec<LaneRef> {
+/// Candidates containing `p`; failing that, with a single candidate, its successors containing `p`.
+pub(super) fn with_candidates(map: &MapQuery<'_>, p: Point2, cands: &[LaneRef]) -> Vec<LaneRef> {
     let mut out: Vec<LaneRef> = cands
         .iter()
         .copied()

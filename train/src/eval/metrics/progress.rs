@@ -16,6 +16,7 @@
 //! `min(1, max(ego, τ) / max(expert, τ))`, 0 when ego < −τ, 1 when the expert has no route.
 
 use super::MetricInput;
+use super::lanes::{current_route_objects, with_candidates as route_obj_with_candidates};
 use crate::eval::geometry::{point_in_polygon, point_polygon_distance, project_onto_polyline};
 use crate::eval::map_query::{LaneRef, MapQuery};
 use carp_ingest::map::{Point2, Polygon};
@@ -48,39 +49,6 @@ pub fn progress_ratio(ego: f64, expert: f64) -> f64 {
         return 0.0;
     }
     (ego.max(SCORE_PROGRESS_THRESHOLD) / expert.max(SCORE_PROGRESS_THRESHOLD)).min(1.0)
-}
-
-fn contains(map: &MapQuery<'_>, r: LaneRef, p: Point2) -> bool {
-    map.polygon(r).is_some_and(|poly| point_in_polygon(p, poly))
-}
-
-/// The lane containing `p` (devkit `get_one_map_object`; the first one if several), else every
-/// connector containing it.
-fn current_route_objects(map: &MapQuery<'_>, p: Point2) -> Vec<LaneRef> {
-    let all = map.lanes_at(p);
-    if let Some(l) = all.iter().find(|r| matches!(r, LaneRef::Lane(_))) {
-        return vec![*l];
-    }
-    all.into_iter()
-        .filter(|r| matches!(r, LaneRef::Connector(_)))
-        .collect()
-}
-
-/// Candidates containing `p`; failing that, with a single candidate, its successors containing `p`.
-fn route_obj_with_candidates(map: &MapQuery<'_>, p: Point2, cands: &[LaneRef]) -> Vec<LaneRef> {
-    let mut out: Vec<LaneRef> = cands
-        .iter()
-        .copied()
-        .filter(|r| contains(map, *r, p))
-        .collect();
-    if out.is_empty() && cands.len() == 1 {
-        out = map
-            .successors(cands[0])
-            .into_iter()
-            .filter(|r| contains(map, *r, p))
-            .collect();
-    }
-    out
 }
 
 fn remove_extra_lane_connectors(map: &MapQuery<'_>, route: Vec<Vec<LaneRef>>) -> Vec<Vec<LaneRef>> {
