@@ -439,3 +439,145 @@ fn simulated_idm_matches_the_devkit() {
 fn simulated_constant_velocity_matches_the_devkit() {
     check_sim("cv");
 }
+
+// ------------------------------------------------------------------------------ open loop (OLS)
+
+/// The devkit's open-loop runs (`scripts/devkit/open_loop.py`, see the fixture README).
+fn ols_fixture() -> serde_json::Value {
+    read_json(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/devkit/open_loop/devkit_ols.json.gz"),
+    )
+}
+
+/// A devkit plan `[[t_us, x, y, heading, vx], ...]` as a carp trajectory on the scenario clock.
+fn plan_trajectory(rows: &serde_json::Value, t0: i64) -> carp_train::eval::Trajectory {
+    use carp_train::eval::{Trajectory, TrajectoryPoint};
+    Trajectory::new(
+        rows.as_array()
+            .unwrap()
+            .iter()
+            .map(|r| TrajectoryPoint {
+                t: (r[0].as_i64().unwrap() - t0) as f64 * 1e-6,
+                x: r[1].as_f64().unwrap(),
+                y: r[2].as_f64().unwrap(),
+                heading: r[3].as_f64().unwrap(),
+                v: r[4].as_f64().unwrap(),
+            })
+            .collect(),
+    )
+}
+
+/// carp's open-loop metrics scoring the devkit's own plans give the devkit's five metric scores,
+/// per-horizon statistics and scenario score (OLS), and carp's expert list (sampled iterations,
+/// box centres, timestamps, read from the regenerated log) is the one the devkit compared with.
+#[test]
+fn carp_open_loop_metrics_on_devkit_plans_match_the_devkit() {
+    use carp_train::eval::metrics::open_loop::{OlsConfig, open_loop_expert, open_loop_scores};
+    let fx = ols_fixture();
+    let d = data();
+    let cfg = OlsConfig::default();
+    let p = VehicleParams::PACIFICA;
+    let (mut checked, mut runs, mut nonzero) = (0usize, 0usize, 0usize);
+    let mut bad = Vec::new();
+    let mut planners = std::collections::BTreeSet::new();
+    for sc in fx["scenarios"].as_array().unwrap() {
+        let c = case(d, sc);
+        let n = sc["iterations"].as_u64().unwrap() as usize;
+        assert_eq!(c.frames.len(), n, "{}", sc["token"]);
+        let (sampled, expert) = open_loop_expert(c.log, &c.frames, n - 1, 0.1, &cfg).unwrap();
+        let tok = &sc["token"].as_str().unwrap()[..8];
+        for (key, run) in sc["runs"].as_object().unwrap() {
+            if run.get("metrics").is_none() {
+                continue; // the devkit failed on this run (its IDMPlanner on one-roadblock routes)
+            }
+            runs += 1;
+            planners.insert(key.clone());
+            let want: Vec<usize> = run["sampled"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_u64().unwrap() as usize)
+                .collect();
+            assert_eq!(sampled, want, "{tok} {key}: sampled iterations");
+            let ec = run["expert_centre"].as_array().unwrap();
+            assert_eq!(ec.len(), expert.len(), "{tok} {key}: expert states");
+            for (e, r) in expert.iter().zip(ec) {
+                let t_us = (e.t * 1e6).round() as i64 + c.t0;
+                assert_eq!(t_us, r[0].as_i64().unwrap(), "{tok}: expert timestamp");
+                let cx = e.x + p.rear_axle_to_center * e.heading.cos();
+                let cy = e.y + p.rear_axle_to_center * e.heading.sin();
+                let gap = (cx - r[1].as_f64().unwrap()).hypot(cy - r[2].as_f64().unwrap());
+                assert!(gap < 1e-5, "{tok}: expert centre off by {gap} m");
+            }
+            let plans: Vec<_> = run["plans"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|r| plan_trajectory(r, c.t0))
+                .collect();
+            let mine = open_loop_scores(&expert, &plans, &p, &cfg).unwrap();
+            let mut cmp = |what: String, v: f64, dv: f64| {
+                checked += 1;
+                if (v - dv).abs() > TOL {
+                    bad.push(format!("{tok} {key} {what}: carp {v:.5} devkit {dv:.5}"));
+                }
+            };
+            for (name, v) in mine.named() {
+                cmp(name.to_string(), v, run["metrics"][name].as_f64().unwrap());
+            }
+            let st = &run["stats"];
+            for (k, h) in cfg.horizons_s.iter().enumerate() {
+                let s = |m: &str, n: String| st[m][&n].as_f64().unwrap();
+                let l2 = "planner_expert_average_l2_error_within_bound";
+                cmp(
+                    format!("ADE@{h}"),
+                    mine.ade[k],
+                    s(l2, format!("planner_expert_ADE_horizon_{h}")),
+                );
+                let f = "planner_expert_final_l2_error_within_bound";
+                cmp(
+                    format!("FDE@{h}"),
+                    mine.fde[k],
+                    s(f, format!("planner_expert_FDE_horizon_{h}")),
+                );
+                let a = "planner_expert_average_heading_error_within_bound";
+                cmp(
+                    format!("AHE@{h}"),
+                    mine.ahe[k],
+                    s(a, format!("planner_expert_AHE_horizon_{h}")),
+                );
+                let fh = "planner_expert_final_heading_error_within_bound";
+                cmp(
+                    format!("FHE@{h}"),
+                    mine.fhe[k],
+                    s(fh, format!("planner_expert_FHE_horizon_{h}")),
+                );
+                let m = "planner_miss_rate_within_bound";
+                cmp(
+                    format!("miss@{h}"),
+                    mine.miss_rate[k],
+                    s(m, format!("planner_miss_rate_horizon_{h}")),
+                );
+            }
+            let ds = run["score"].as_f64().unwrap();
+            if ds > 0.0 && ds < 1.0 {
+                nonzero += 1;
+            }
+            cmp("score".into(), mine.score, ds);
+        }
+    }
+    // Every planner of the harness contributed, and some scores are strictly between 0 and 1
+    // (so the weighted mean, not only the miss-rate multiplier, is compared).
+    assert!(runs >= 48, "only {runs} devkit open-loop runs");
+    assert!(planners.len() >= 3, "{planners:?}");
+    assert!(
+        nonzero >= 3,
+        "only {nonzero} scores strictly between 0 and 1"
+    );
+    assert!(
+        bad.is_empty(),
+        "{} of {checked} open-loop values differ by more than {TOL}:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
+}

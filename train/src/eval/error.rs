@@ -44,4 +44,8 @@ pub enum EvalError {
         #[source]
         source: std::io::Error,
     },
+    /// The open-loop score's inputs do not fit (no frames, too few expert states, a trajectory
+    /// shorter than a comparison horizon).
+    #[error("open-loop score: {0}")]
+    OpenLoop(String),
 }

@@ -7,6 +7,7 @@ pub mod comfort;
 pub mod drivable_area;
 pub mod driving_direction;
 pub mod lanes;
+pub mod open_loop;
 pub mod progress;
 pub mod speed_limit;
 pub mod ttc;
