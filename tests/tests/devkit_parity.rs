@@ -581,3 +581,77 @@ fn carp_open_loop_metrics_on_devkit_plans_match_the_devkit() {
         bad.join("\n")
     );
 }
+
+/// carp's open-loop simulation (log-replayed ego, planner queried at the sampled iterations) with
+/// its constant-velocity and log-replay planners gives the devkit's OLS metrics for its
+/// constant-velocity planner and `LogFuturePlanner`, and carp's constant-velocity trajectories
+/// are the devkit harness's (same poses at the devkit's sample times).
+#[test]
+fn carp_open_loop_simulation_matches_the_devkit_for_cv_and_expert() {
+    use carp_train::eval::metrics::open_loop::OlsConfig;
+    use carp_train::eval::open_loop::open_loop;
+    use carp_train::eval::planners::{constant_velocity, log_replay};
+    let fx = ols_fixture();
+    let d = data();
+    let cfg = SimConfig::default();
+    let ols = OlsConfig::default();
+    let (mut checked, mut max_gap) = (0usize, 0.0f64);
+    let mut bad = Vec::new();
+    for sc in fx["scenarios"].as_array().unwrap() {
+        let c = case(d, sc);
+        let (log, loc) = &d.logs[sc["log_name"].as_str().unwrap()];
+        let q = MapQuery::new(&d.maps[loc]);
+        let frame = c
+            .log
+            .frames
+            .iter()
+            .position(|f| f.token.hex() == sc["token"].as_str().unwrap())
+            .unwrap();
+        let spec = ScenarioSpec::at_frame(log, frame, sc["scenario_type"].as_str().unwrap());
+        let tok = &sc["token"].as_str().unwrap()[..8];
+        for (key, planner) in [
+            ("ols/cv", constant_velocity as Planner),
+            ("ols/expert", log_replay as Planner),
+        ] {
+            let run = &sc["runs"][key];
+            let mut p = planner;
+            let r = open_loop(log, &q, &spec, &mut p, &cfg, &ols).unwrap();
+            if key == "ols/cv" {
+                for (mine, theirs) in r.plans.iter().zip(run["plans"].as_array().unwrap()) {
+                    for row in theirs.as_array().unwrap() {
+                        let t = (row[0].as_i64().unwrap() - c.t0) as f64 * 1e-6;
+                        let s = mine.state_at(t).unwrap();
+                        let gap =
+                            (s.x - row[1].as_f64().unwrap()).hypot(s.y - row[2].as_f64().unwrap());
+                        max_gap = max_gap.max(gap);
+                    }
+                }
+            }
+            for (name, v) in r.scores.named() {
+                checked += 1;
+                let dv = run["metrics"][name].as_f64().unwrap();
+                if (v - dv).abs() > TOL {
+                    bad.push(format!("{tok} {key} {name}: carp {v:.5} devkit {dv:.5}"));
+                }
+            }
+            let ds = run["score"].as_f64().unwrap();
+            if (r.scores.score - ds).abs() > TOL {
+                bad.push(format!(
+                    "{tok} {key} score: carp {:.5} devkit {ds:.5}",
+                    r.scores.score
+                ));
+            }
+        }
+    }
+    assert!(checked >= 5 * 2 * 20, "only {checked} values checked");
+    assert!(
+        max_gap < 1e-4,
+        "carp's CV trajectory is {max_gap} m from the devkit harness's"
+    );
+    assert!(
+        bad.is_empty(),
+        "{} of {checked} open-loop values differ by more than {TOL}:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
+}

@@ -6,6 +6,8 @@ use carp_ingest::index::{IndexRow, read_index};
 use carp_ingest::log::LogData;
 use carp_ingest::map::{MapModel, read_map, resolve_map};
 use carp_train::eval::map_query::MapQuery;
+use carp_train::eval::metrics::open_loop::OlsConfig;
+use carp_train::eval::open_loop::{OpenLoopResult, open_loop};
 use carp_train::eval::planners::{IdmConfig, constant_velocity, idm, log_replay};
 use carp_train::eval::report::{summary, write_csv};
 use carp_train::eval::{
@@ -74,6 +76,10 @@ pub struct ClosedLoopArgs {
     /// folder of `--index`.
     #[arg(long)]
     pub cache: Option<PathBuf>,
+    /// Also score every planner open loop on the same scenarios with the devkit's OLS metric
+    /// set (ego replays the log; ADE / FDE / AHE / FHE / miss rate at 3, 5, 8 s): `ols.md`.
+    #[arg(long)]
+    pub ols: bool,
 }
 
 impl ClosedLoopArgs {
@@ -188,6 +194,43 @@ impl Scenarios {
             })
             .collect();
         Ok(Self { logs, maps, specs })
+    }
+
+    /// Runs every scenario open loop with planner `name` (as [`Scenarios::simulate`]) and scores
+    /// it with the devkit's OLS metrics. Returns the results and the number that failed.
+    pub fn open_loop(
+        &self,
+        name: &str,
+        cfg: &SimConfig,
+        model: Option<&crate::model_planner::ModelContext>,
+    ) -> Result<(Vec<OpenLoopResult>, usize)> {
+        let ols = OlsConfig::default();
+        let idm_cfg = IdmConfig::default();
+        let ctx = match name {
+            "model" => Some(model.context("planner `model` needs a trained run (--run)")?),
+            "expert" | "cv" | "idm" => None,
+            other => bail!("unknown planner `{other}` (expected expert, cv, idm, model)"),
+        };
+        let mut ok = vec![];
+        let mut failed = 0;
+        for (spec, log, loc) in &self.specs {
+            let q = MapQuery::new(&self.maps[loc]);
+            let mut p = |i: &carp_train::eval::PlannerInput<'_>| match (name, ctx) {
+                ("expert", _) => log_replay(i),
+                ("cv", _) => constant_velocity(i),
+                ("idm", _) => idm(i, &idm_cfg),
+                (_, Some(c)) => crate::model_planner::plan_query(c, i),
+                _ => constant_velocity(i),
+            };
+            match open_loop(&self.logs[log], &q, spec, &mut p, cfg, &ols) {
+                Ok(r) => ok.push(r),
+                Err(e) => {
+                    failed += 1;
+                    eprintln!("  {name} (open loop): scenario skipped: {e}");
+                }
+            }
+        }
+        Ok((ok, failed))
     }
 
     /// Simulates every scenario with planner `name` (expert, cv, idm, or model with `model`).
@@ -367,7 +410,7 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
     if model.is_some() && !names.contains(&"model") {
         names.push("model");
     }
-    for name in names {
+    for &name in &names {
         let (ok, failed) = sc.simulate(name, &cfg, model.as_ref())?;
         if let Some(dir) = &a.mcap_dir {
             sc.export_rollouts(dir, name, &ok, &cfg)?;
@@ -395,8 +438,47 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
     }
     std::fs::write(a.out.join("summary.md"), &table)?;
     print!("{table}");
+    if a.ols {
+        let mut t = String::from(
+            "| planner | scenarios | OLS | ADE@8 [m] | FDE@8 [m] | AHE@8 [rad] | FHE@8 [rad] | miss@8 | S-ADE | S-FDE | S-AHE | S-FHE | S-miss |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for name in &names {
+            let (ok, failed) = sc.open_loop(name, &cfg, model.as_ref())?;
+            t.push_str(&ols_row(name, &ok));
+            if failed > 0 {
+                eprintln!("  {name}: {failed} scenario(s) skipped open loop");
+            }
+        }
+        std::fs::write(a.out.join("ols.md"), &t)?;
+        println!("open loop (devkit OLS metric set):");
+        print!("{t}");
+    }
     println!("  per-scenario CSV and summary.md in {}", a.out.display());
     Ok(())
+}
+
+/// One row of the OLS table: the mean over scenarios of the OLS score, the 8 s errors and the
+/// five metric scores.
+fn ols_row(name: &str, ok: &[OpenLoopResult]) -> String {
+    let mean = |f: &dyn Fn(&OpenLoopResult) -> f64| -> f64 {
+        ok.iter().map(f).sum::<f64>() / ok.len().max(1) as f64
+    };
+    let last = |v: &[f64]| v.last().copied().unwrap_or(f64::NAN);
+    format!(
+        "| {name} | {} | {:.4} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+        ok.len(),
+        mean(&|r| r.scores.score),
+        mean(&|r| last(&r.scores.ade)),
+        mean(&|r| last(&r.scores.fde)),
+        mean(&|r| last(&r.scores.ahe)),
+        mean(&|r| last(&r.scores.fhe)),
+        mean(&|r| last(&r.scores.miss_rate)),
+        mean(&|r| r.scores.average_l2_score),
+        mean(&|r| r.scores.final_l2_score),
+        mean(&|r| r.scores.average_heading_score),
+        mean(&|r| r.scores.final_heading_score),
+        mean(&|r| r.scores.miss_rate_score),
+    )
 }
 
 /// Evaluates a trained run: validation selector/generator losses and open-loop ADE on the cache,

@@ -227,11 +227,12 @@ fn closed_loop_takes_a_devkit_filter_and_says_when_it_found_fewer() {
         "--out",
         s(&out_dir),
         "--planners",
-        "cv",
+        "cv,expert",
         "--filter",
         s(&filter),
         "--max-scenarios",
         "5",
+        "--ols",
     ]);
     assert!(out.contains("2 scenarios"), "{out}");
     assert!(out.contains("fewer than the 5 asked"), "{out}");
@@ -242,4 +243,21 @@ fn closed_loop_takes_a_devkit_filter_and_says_when_it_found_fewer() {
     for t in &picked {
         assert!(csv.contains(t), "{t} not simulated:\n{csv}");
     }
+    // `--ols`: both planners scored open loop on the same 2 scenarios; the log-replay expert
+    // compared with its own log scores (almost) 1 in every column.
+    let ols = std::fs::read_to_string(out_dir.join("ols.md")).unwrap();
+    let row = |p: &str| -> Vec<String> {
+        let line = ols
+            .lines()
+            .find(|l| l.starts_with(&format!("| {p} |")))
+            .unwrap_or_else(|| panic!("no {p} row in ols.md:\n{ols}"));
+        line.split('|').map(|c| c.trim().to_string()).collect()
+    };
+    let (cv, expert) = (row("cv"), row("expert"));
+    assert_eq!(cv[2], "2", "{ols}");
+    assert_eq!(expert[2], "2", "{ols}");
+    let expert_ols: f64 = expert[3].parse().unwrap();
+    assert!(expert_ols > 0.99, "{ols}");
+    let cv_ols: f64 = cv[3].parse().unwrap();
+    assert!((0.0..=1.0).contains(&cv_ols), "{ols}");
 }

@@ -7,6 +7,7 @@ pub mod error;
 pub mod geometry;
 pub mod map_query;
 pub mod metrics;
+pub mod open_loop;
 pub mod planners;
 pub mod report;
 pub mod sim;
