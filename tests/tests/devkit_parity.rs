@@ -11,11 +11,11 @@
 
 use carp_ingest::log::LogData;
 use carp_ingest::map::{MapModel, read_map, resolve_map};
-use carp_train::eval::MetricScores;
-use carp_train::eval::map_query::MapQuery;
-use carp_train::eval::metrics::{MetricInput, evaluate};
-use carp_train::eval::sim::{expert_state, frame_agents, window_frames};
-use carp_train::eval::{ScenarioSpec, SimConfig, VehicleParams, VehicleState};
+use carp_sim::MetricScores;
+use carp_sim::map_query::MapQuery;
+use carp_sim::metrics::{MetricInput, evaluate};
+use carp_sim::sim::{expert_state, frame_agents, window_frames};
+use carp_sim::{ScenarioSpec, SimConfig, VehicleParams, VehicleState};
 use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -293,20 +293,20 @@ fn carp_metrics_on_carp_rollouts_match_the_devkit() {
     );
 }
 
-type Planner = fn(&carp_train::eval::PlannerInput<'_>) -> carp_train::eval::Trajectory;
+type Planner = fn(&carp_sim::PlannerInput<'_>) -> carp_sim::Trajectory;
 
-fn idm_default(i: &carp_train::eval::PlannerInput<'_>) -> carp_train::eval::Trajectory {
-    carp_train::eval::planners::idm(i, &carp_train::eval::planners::IdmConfig::default())
+fn idm_default(i: &carp_sim::PlannerInput<'_>) -> carp_sim::Trajectory {
+    carp_sim::planners::idm(i, &carp_sim::planners::IdmConfig::default())
 }
 
 const PLANNERS: [(&str, Planner); 3] = [
-    ("expert", carp_train::eval::planners::log_replay),
+    ("expert", carp_sim::planners::log_replay),
     ("idm", idm_default),
-    ("cv", carp_train::eval::planners::constant_velocity),
+    ("cv", carp_sim::planners::constant_velocity),
 ];
 
 /// carp's simulation of one fixture scenario with one planner.
-fn carp_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_train::eval::ScenarioResult {
+fn carp_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_sim::ScenarioResult {
     let token = sc["token"].as_str().unwrap();
     let frame = c
         .log
@@ -317,7 +317,7 @@ fn carp_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_train::eva
     let spec = ScenarioSpec::at_frame(c.log, frame, sc["scenario_type"].as_str().unwrap());
     let q = MapQuery::new(c.map);
     let mut planner = p;
-    carp_train::eval::simulate(c.log, &q, &spec, &mut planner, &SimConfig::default()).unwrap()
+    carp_sim::simulate(c.log, &q, &spec, &mut planner, &SimConfig::default()).unwrap()
 }
 
 /// Writes carp's rollouts of the fixture scenarios in the harness's input format to

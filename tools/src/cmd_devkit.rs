@@ -5,11 +5,11 @@
 use anyhow::{Context, Result, bail};
 use carp_ingest::log::LogData;
 use carp_ingest::map::{MapModel, read_map, resolve_map};
-use carp_train::eval::MetricScores;
-use carp_train::eval::map_query::MapQuery;
-use carp_train::eval::metrics::{MetricInput, evaluate};
-use carp_train::eval::sim::{expert_state, frame_agents, window_frames};
-use carp_train::eval::{ScenarioSpec, SimConfig, VehicleParams, VehicleState, simulate};
+use carp_sim::MetricScores;
+use carp_sim::map_query::MapQuery;
+use carp_sim::metrics::{MetricInput, evaluate};
+use carp_sim::sim::{expert_state, frame_agents, window_frames};
+use carp_sim::{ScenarioSpec, SimConfig, VehicleParams, VehicleState, simulate};
 use clap::Args;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -182,29 +182,23 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
             for name in ["expert", "idm", "cv"] {
                 let t = Instant::now();
                 let r = match name {
-                    "expert" => simulate(
-                        log,
-                        &q,
-                        &spec,
-                        &mut carp_train::eval::planners::log_replay,
-                        &cfg,
-                    )?,
+                    "expert" => {
+                        simulate(log, &q, &spec, &mut carp_sim::planners::log_replay, &cfg)?
+                    }
                     "cv" => simulate(
                         log,
                         &q,
                         &spec,
-                        &mut carp_train::eval::planners::constant_velocity,
+                        &mut carp_sim::planners::constant_velocity,
                         &cfg,
                     )?,
                     _ => {
-                        let c = carp_train::eval::planners::IdmConfig::default();
+                        let c = carp_sim::planners::IdmConfig::default();
                         simulate(
                             log,
                             &q,
                             &spec,
-                            &mut |i: &carp_train::eval::PlannerInput<'_>| {
-                                carp_train::eval::planners::idm(i, &c)
-                            },
+                            &mut |i: &carp_sim::PlannerInput<'_>| carp_sim::planners::idm(i, &c),
                             &cfg,
                         )?
                     }

@@ -5,12 +5,10 @@ use anyhow::{Context, Result, bail};
 use carp_ingest::index::{IndexRow, read_index};
 use carp_ingest::log::LogData;
 use carp_ingest::map::{MapModel, read_map, resolve_map};
-use carp_train::eval::map_query::MapQuery;
-use carp_train::eval::planners::{IdmConfig, constant_velocity, idm, log_replay};
-use carp_train::eval::report::{summary, write_csv};
-use carp_train::eval::{
-    PlannerRate, ScenarioResult, ScenarioSpec, SimConfig, SimJob, simulate_many,
-};
+use carp_sim::map_query::MapQuery;
+use carp_sim::planners::{IdmConfig, constant_velocity, idm, log_replay};
+use carp_sim::report::{summary, write_csv};
+use carp_sim::{PlannerRate, ScenarioResult, ScenarioSpec, SimConfig, SimJob, simulate_many};
 use clap::{Args, Subcommand};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -219,17 +217,17 @@ impl Scenarios {
                 let idm_cfg = IdmConfig::default();
                 simulate_many(&jobs, cfg, move || {
                     let c = idm_cfg;
-                    move |i: &carp_train::eval::PlannerInput<'_>| idm(i, &c)
+                    move |i: &carp_sim::PlannerInput<'_>| idm(i, &c)
                 })
             }
             "model" => {
                 let ctx = model.context("planner `model` needs a trained run (--run)")?;
                 jobs.iter()
                     .map(|j| {
-                        let mut p = |i: &carp_train::eval::PlannerInput<'_>| {
+                        let mut p = |i: &carp_sim::PlannerInput<'_>| {
                             crate::model_planner::plan_query(ctx, i)
                         };
-                        carp_train::eval::simulate(j.log, j.map, j.spec, &mut p, cfg)
+                        carp_sim::simulate(j.log, j.map, j.spec, &mut p, cfg)
                     })
                     .collect()
             }
@@ -268,7 +266,7 @@ impl Scenarios {
                 continue;
             };
             let log = &self.logs[log_name];
-            let frames = carp_train::eval::sim::window_frames(log, spec.frame, cfg)?;
+            let frames = carp_sim::sim::window_frames(log, spec.frame, cfg)?;
             crate::cmd_export::write_rollout(dir, name, r, log, self.maps.get(loc), &frames)?;
         }
         Ok(())

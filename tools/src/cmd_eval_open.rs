@@ -9,13 +9,13 @@
 use anyhow::{Context, Result, bail};
 use carp_cache::batch::D_A;
 use carp_cache::{Batch, Dims, LoaderOptions};
+use carp_sim::geometry::f32::{OrientedBox, Pose};
 use carp_train::TrainConfig;
 use carp_train::config::ModeType;
 use carp_train::device::{DeviceChoice, select};
 use carp_train::diagnostics::{
     AgentErrors, SelectorStats, add_agent_errors, constant_velocity_agents,
 };
-use carp_train::geometry::{OrientedBox, Pose};
 use carp_train::model::Planner;
 use carp_train::plan::plan;
 use carp_train::rewards::{agent_boxes, ego_box, ego_size};

@@ -8,7 +8,7 @@ use carp_cache::{Loader, LoaderOptions};
 use carp_ingest::log::{LogData, Pose2, read_any};
 use carp_ingest::map::{MapModel, read_map, resolve_map};
 use carp_ingest::mcap::McapLogWriter;
-use carp_train::eval::ScenarioResult;
+use carp_sim::ScenarioResult;
 use clap::{Args, Subcommand};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -229,7 +229,7 @@ pub fn write_rollout(
         .iter()
         .map(|&f| log.frames[f].timestamp_us)
         .collect();
-    let pose = |s: &carp_train::eval::VehicleState| Pose2 {
+    let pose = |s: &carp_sim::VehicleState| Pose2 {
         x: s.x,
         y: s.y,
         heading: s.heading,

@@ -8,8 +8,6 @@ pub mod device;
 pub mod diagnostics;
 pub mod dist;
 pub mod error;
-pub mod eval;
-pub mod geometry;
 pub mod il;
 pub mod metrics;
 pub mod model;

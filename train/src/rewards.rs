@@ -4,7 +4,7 @@
 use carp_cache::Batch;
 use carp_cache::batch::D_A;
 
-use crate::geometry::{OrientedBox, Pose};
+use carp_sim::geometry::f32::{OrientedBox, Pose};
 
 /// Drivable-area oracle in the sample's anchor frame: `(batch, sample, x, y) -> drivable`.
 /// The real one looks the point up in the location's map-pack raster; the testkit has a road strip.

@@ -9,8 +9,8 @@ use carp_cache::Batch;
 
 use carp_cache::batch::D_A;
 
-use crate::geometry::{OrientedBox, Pose};
 use crate::rewards::{DrivableFn, agent_boxes, ego_box, ego_size};
+use carp_sim::geometry::f32::{OrientedBox, Pose};
 
 /// Weights of the selector.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -2,7 +2,7 @@
 //! lane/connector baseline within any 1 s window (nuplan-format §5.2).
 
 use super::{EgoMapStatus, MetricInput};
-use crate::eval::geometry::project_onto_polyline;
+use crate::geometry::project_onto_polyline;
 
 /// Below this backward movement the score is 1, metres.
 pub const COMPLIANCE_THRESHOLD: f64 = 2.0;

@@ -17,8 +17,8 @@
 
 use super::MetricInput;
 use super::lanes::{current_route_objects, with_candidates as route_obj_with_candidates};
-use crate::eval::geometry::{point_in_polygon, point_polygon_distance, project_onto_polyline};
-use crate::eval::map_query::{LaneRef, MapQuery};
+use crate::geometry::{point_in_polygon, point_polygon_distance, project_onto_polyline};
+use crate::map_query::{LaneRef, MapQuery};
 use carp_ingest::map::{Point2, Polygon};
 
 /// τ: progress below this counts as this much (and below −τ scores 0), metres.
@@ -175,7 +175,7 @@ fn dist_to_start(line: &[Point2], p: Point2) -> f64 {
 }
 
 fn length(line: &[Point2]) -> f64 {
-    crate::eval::geometry::polyline_length(line)
+    crate::geometry::polyline_length(line)
 }
 
 fn in_block(b: &RoadblockPair<'_>, p: Point2) -> bool {

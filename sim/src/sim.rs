@@ -6,13 +6,13 @@
 use carp_ingest::log::{LogData, TrafficLight};
 use rayon::prelude::*;
 
-use super::controller::{LqrConfig, track};
-use super::error::EvalError;
-use super::geometry::OrientedBox;
-use super::map_query::MapQuery;
-use super::metrics::{AgentBox, MetricInput, MetricReport, evaluate};
-use super::trajectory::Trajectory;
-use super::vehicle::{VehicleParams, VehicleState, step};
+use crate::controller::{LqrConfig, track};
+use crate::error::EvalError;
+use crate::geometry::OrientedBox;
+use crate::map_query::MapQuery;
+use crate::metrics::{AgentBox, MetricInput, MetricReport, evaluate};
+use crate::trajectory::Trajectory;
+use crate::vehicle::{VehicleParams, VehicleState, step};
 
 /// How often the planner is queried.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -2,10 +2,10 @@
 
 use carp_ingest::map::{Point2, TrafficLightStatus};
 
-use super::geometry::{point_at_arc_length, project_onto_polyline};
-use super::map_query::LaneRef;
-use super::sim::PlannerInput;
-use super::trajectory::{Trajectory, TrajectoryPoint};
+use crate::geometry::{point_at_arc_length, project_onto_polyline};
+use crate::map_query::LaneRef;
+use crate::sim::PlannerInput;
+use crate::trajectory::{Trajectory, TrajectoryPoint};
 
 /// Planning horizon of the baselines, s.
 pub const HORIZON_S: f64 = 8.0;
@@ -124,7 +124,7 @@ pub fn route_path(input: &PlannerInput<'_>, length: f64) -> Option<RoutePath> {
                 if last == p {
                     continue;
                 }
-                total += super::geometry::dist(*last, *p);
+                total += crate::geometry::dist(*last, *p);
             }
             line.push(*p);
         }
@@ -148,7 +148,7 @@ pub fn route_path(input: &PlannerInput<'_>, length: f64) -> Option<RoutePath> {
 fn heading_cost(input: &PlannerInput<'_>, r: LaneRef) -> f64 {
     project_onto_polyline(input.map.baseline(r), [input.ego.x, input.ego.y])
         .map_or(f64::INFINITY, |p| {
-            super::geometry::wrap_angle(p.heading - input.ego.heading).abs() + 0.01 * p.distance
+            crate::geometry::wrap_angle(p.heading - input.ego.heading).abs() + 0.01 * p.distance
         })
 }
 

@@ -1,6 +1,10 @@
 //! Plain f64 planar geometry for the closed-loop metrics: oriented boxes and their
 //! intersection (separating axis theorem), point-in-polygon, point–polygon distance and
-//! polyline projection (arc-length progress, lateral offset, heading).
+//! polyline projection (arc-length progress, lateral offset, heading). The f32 pose and box
+//! helpers of the model code (rewards, rule selector) live in [`f32`] beside them, so the crate
+//! holds all the workspace's planar geometry in one place.
+
+pub mod f32;
 
 use carp_ingest::map::planar;
 use carp_ingest::map::{Point2, Polygon};

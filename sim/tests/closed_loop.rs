@@ -1,16 +1,16 @@
 //! Closed-loop simulation on hand-built scenes: window, expert replay, constant velocity,
 //! IDM, parallel determinism and the CSV report.
 
-mod eval_common;
+mod common;
 
 use carp_ingest::log::{Category, EgoState};
-use carp_train::eval::map_query::MapQuery;
-use carp_train::eval::planners::{IdmConfig, constant_velocity, idm, log_replay};
-use carp_train::eval::report::{CSV_HEADER, summary, write_csv};
-use carp_train::eval::sim::{
+use carp_sim::map_query::MapQuery;
+use carp_sim::planners::{IdmConfig, constant_velocity, idm, log_replay};
+use carp_sim::report::{CSV_HEADER, summary, write_csv};
+use carp_sim::sim::{
     PlannerRate, ScenarioSpec, SimConfig, SimJob, simulate, simulate_many, window_frames,
 };
-use eval_common::{TURN_R, make_log, straight_ego, straight_map, turn_map, turn_route_pose};
+use common::{TURN_R, make_log, straight_ego, straight_map, turn_map, turn_route_pose};
 
 /// 20 s at 20 Hz, ego east at 10 m/s from x = 0; tag at 3 s.
 fn straight_log() -> carp_ingest::log::LogData {
@@ -187,7 +187,7 @@ fn parallel_runs_are_deterministic_and_ordered() {
         let res: Vec<_> = pool
             .install(|| {
                 simulate_many(&jobs, &cfg, || {
-                    |i: &carp_train::eval::PlannerInput<'_>| constant_velocity(i)
+                    |i: &carp_sim::PlannerInput<'_>| constant_velocity(i)
                 })
             })
             .into_iter()

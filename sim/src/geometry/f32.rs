@@ -1,4 +1,5 @@
-//! Plain 2-D geometry on poses and oriented boxes: frame changes and a separating-axis overlap test.
+//! Plain 2-D f32 geometry on poses and oriented boxes for the model code (carp-train's rewards
+//! and rule selector): frame changes and a separating-axis overlap test.
 
 /// A pose (x, y, heading) in some frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

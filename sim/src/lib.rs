@@ -1,6 +1,7 @@
-//! Closed-loop evaluation: non-reactive log-replay simulation with an LQR tracker on a
-//! kinematic bicycle model, baseline planners and the nuPlan CLS metrics
-//! (nuplan-format §3.2, §5). Plain f64 code, no tensors.
+//! carp-sim: closed-loop evaluation. Non-reactive log-replay simulation with an LQR tracker on a
+//! kinematic bicycle model, baseline planners and the nuPlan CLS metrics (nuplan-format §3.2,
+//! §5), plus the 2-D geometry helpers shared with carp-train. Plain f64 code, no tensors, so
+//! tools and tests use it without burn.
 
 pub mod controller;
 pub mod error;

@@ -5,7 +5,7 @@
 //! exact arc of constant curvature `tan(δ)/L`, so a constant steering angle traces a true circle
 //! (the devkit uses forward Euler; at 0.1 s the two differ by millimetres).
 
-use super::geometry::OrientedBox;
+use crate::geometry::OrientedBox;
 
 /// Ego geometry and actuator limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -162,7 +162,7 @@ pub fn step(s: &VehicleState, cmd: Command, dt: f64, p: &VehicleParams) -> Vehic
         t: s.t + dt,
         x: s.x + dx,
         y: s.y + dy,
-        heading: super::geometry::wrap_angle(s.heading + dh),
+        heading: crate::geometry::wrap_angle(s.heading + dh),
         v: v1,
         accel: applied,
         steer,

@@ -2,9 +2,9 @@
 
 use std::io::Write;
 
-use super::error::EvalError;
-use super::metrics::aggregate::{ClsSummary, summarize};
-use super::sim::ScenarioResult;
+use crate::error::EvalError;
+use crate::metrics::aggregate::{ClsSummary, summarize};
+use crate::sim::ScenarioResult;
 
 /// CSV header, in column order.
 pub const CSV_HEADER: &str = "log_name,token,scenario_type,iterations,no_ego_at_fault_collisions,drivable_area_compliance,ego_is_making_progress,driving_direction_compliance,ego_progress_along_expert_route,time_to_collision_within_bound,speed_limit_compliance,ego_is_comfortable,cls";

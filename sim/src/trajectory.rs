@@ -1,7 +1,7 @@
 //! The planner output: timestamped rear-axle poses with speeds, and its interpolation to the
 //! 0.1 s simulation grid.
 
-use super::geometry::wrap_angle;
+use crate::geometry::wrap_angle;
 
 /// One trajectory sample (rear axle, UTM frame).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

@@ -7,7 +7,7 @@
 
 use super::progress::get_route;
 use super::{EgoMapStatus, MetricInput, mean_dt};
-use crate::eval::map_query::LaneRef;
+use crate::map_query::LaneRef;
 
 /// Overspeed scale, m/s.
 pub const MAX_OVERSPEED_VALUE_THRESHOLD: f64 = 2.23;

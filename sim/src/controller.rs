@@ -9,9 +9,9 @@
 //! Both use a finite-horizon discrete Riccati recursion over `horizon` steps of `dt`; the first
 //! gain is applied (receding horizon).
 
-use super::geometry::wrap_angle;
-use super::trajectory::{Trajectory, TrajectoryPoint};
-use super::vehicle::{Command, VehicleParams, VehicleState};
+use crate::geometry::wrap_angle;
+use crate::trajectory::{Trajectory, TrajectoryPoint};
+use crate::vehicle::{Command, VehicleParams, VehicleState};
 
 /// Tracker weights and horizon (defaults from the devkit's LQR tracker config).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -8,8 +8,8 @@
 use std::collections::BTreeSet;
 
 use super::MetricInput;
-use crate::eval::geometry::point_in_polygon;
-use crate::eval::map_query::{LaneRef, MapQuery};
+use crate::geometry::point_in_polygon;
+use crate::map_query::{LaneRef, MapQuery};
 use carp_ingest::map::Point2;
 
 /// Whether the polygon of lane or connector `r` contains `p`.

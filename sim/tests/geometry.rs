@@ -2,12 +2,12 @@
 #![allow(clippy::needless_range_loop)] // dense matrix algebra in the reference solver
 
 use carp_ingest::map::Polygon;
-use carp_train::eval::controller::{LqrConfig, lqr_gain_1, lqr_gain_3, track};
-use carp_train::eval::geometry::{
+use carp_sim::controller::{LqrConfig, lqr_gain_1, lqr_gain_3, track};
+use carp_sim::geometry::{
     OrientedBox, point_in_polygon, point_polygon_distance, project_onto_polyline,
 };
-use carp_train::eval::trajectory::{Trajectory, TrajectoryPoint};
-use carp_train::eval::vehicle::{Command, VehicleParams, VehicleState, step};
+use carp_sim::trajectory::{Trajectory, TrajectoryPoint};
+use carp_sim::vehicle::{Command, VehicleParams, VehicleState, step};
 
 const S2: f64 = std::f64::consts::FRAC_1_SQRT_2;
 

@@ -136,7 +136,7 @@ pub fn unwrap(h: &[f64]) -> Vec<f64> {
             out.push(x);
         } else {
             let prev: f64 = out[i - 1];
-            out.push(prev + crate::eval::geometry::wrap_angle(x - prev));
+            out.push(prev + crate::geometry::wrap_angle(x - prev));
         }
     }
     out

@@ -1,21 +1,21 @@
 //! nuPlan CLS metrics on hand-built scenes with hand-worked answers.
 
-mod eval_common;
+mod common;
 
 use carp_ingest::log::Category;
-use carp_train::eval::geometry::OrientedBox;
-use carp_train::eval::map_query::MapQuery;
-use carp_train::eval::metrics::aggregate::{MetricScores, summarize};
-use carp_train::eval::metrics::collisions::{CollisionType, no_at_fault_collisions};
-use carp_train::eval::metrics::comfort::{comfort_signals, savgol, signals_comfortable};
-use carp_train::eval::metrics::drivable_area::drivable_area_compliance;
-use carp_train::eval::metrics::driving_direction::driving_direction_compliance;
-use carp_train::eval::metrics::progress::{progress_metrics, progress_ratio};
-use carp_train::eval::metrics::speed_limit::speed_limit_compliance;
-use carp_train::eval::metrics::ttc::time_to_collision_within_bound;
-use carp_train::eval::metrics::{AgentBox, EgoMapStatus, MetricInput, ego_map_status};
-use carp_train::eval::vehicle::{VehicleParams, VehicleState};
-use eval_common::{straight_map, turn_map, turn_route_pose};
+use carp_sim::geometry::OrientedBox;
+use carp_sim::map_query::MapQuery;
+use carp_sim::metrics::aggregate::{MetricScores, summarize};
+use carp_sim::metrics::collisions::{CollisionType, no_at_fault_collisions};
+use carp_sim::metrics::comfort::{comfort_signals, savgol, signals_comfortable};
+use carp_sim::metrics::drivable_area::drivable_area_compliance;
+use carp_sim::metrics::driving_direction::driving_direction_compliance;
+use carp_sim::metrics::progress::{progress_metrics, progress_ratio};
+use carp_sim::metrics::speed_limit::speed_limit_compliance;
+use carp_sim::metrics::ttc::time_to_collision_within_bound;
+use carp_sim::metrics::{AgentBox, EgoMapStatus, MetricInput, ego_map_status};
+use carp_sim::vehicle::{VehicleParams, VehicleState};
+use common::{straight_map, turn_map, turn_route_pose};
 
 const P: VehicleParams = VehicleParams::PACIFICA;
 
@@ -94,7 +94,7 @@ fn being_rear_ended_is_not_at_fault() {
 
 #[test]
 fn lateral_collision_at_fault_only_between_lanes() {
-    let map = eval_common::two_lane_map();
+    let map = common::two_lane_map();
     let q = MapQuery::new(&map);
     // A car alongside on the left, overlapping ego's left side by 0.1 m; its front is behind
     // ego's front edge (x = 4.049) and its bearing from the rear axle is ~54°.
@@ -287,7 +287,7 @@ fn ttc_with_braking_lead() {
     imap.polygons.push(carp_ingest::map::MapPolygon {
         kind: carp_ingest::map::PolygonKind::Intersection,
         fid: 1,
-        polygon: eval_common::strip(&[[-20.0, 0.0], [20.0, 0.0]], 5.0),
+        polygon: common::strip(&[[-20.0, 0.0], [20.0, 0.0]], 5.0),
         type_fid: None,
     });
     let iq = MapQuery::new(&imap);
@@ -440,14 +440,14 @@ fn local_map_query_keeps_only_nearby_elements() {
     map.lanes.push(carp_ingest::map::Lane {
         fid: 5,
         roadblock_fid: 50,
-        polygon: eval_common::strip(&far, 2.0),
+        polygon: common::strip(&far, 2.0),
         centerline: far,
         ..Default::default()
     });
     map.rebuild_lookups();
     let all = MapQuery::new(&map);
     let local = MapQuery::around(&map, &[[0.0, 0.0], [100.0, 0.0]], 50.0);
-    use carp_train::eval::map_query::LaneRef;
+    use carp_sim::map_query::LaneRef;
     assert_eq!(all.lanes_at([1050.0, 0.0]), vec![LaneRef::Lane(5)]);
     assert!(local.lanes_at([1050.0, 0.0]).is_empty());
     assert_eq!(local.lanes_at([10.0, 1.0]), vec![LaneRef::Lane(1)]);

@@ -11,7 +11,7 @@ use std::collections::BTreeSet;
 use carp_ingest::log::Category;
 
 use super::{EgoMapStatus, MetricInput};
-use crate::eval::geometry::OrientedBox;
+use crate::geometry::OrientedBox;
 
 /// Projection step, s.
 pub const TIME_STEP: f64 = 0.1;

@@ -6,7 +6,7 @@ use std::collections::BTreeSet;
 use carp_ingest::log::Category;
 
 use super::{EgoMapStatus, MetricInput};
-use crate::eval::geometry::segment_intersects_box;
+use crate::geometry::segment_intersects_box;
 
 /// Speed at or below which ego or a track counts as stopped, m/s.
 pub const STOPPED_SPEED_THRESHOLD: f64 = 0.05;

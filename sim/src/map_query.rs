@@ -5,7 +5,7 @@
 
 use carp_ingest::map::{MapModel, Point2, Polygon};
 
-use super::geometry::{
+use crate::geometry::{
     point_in_polygon, point_polygon_distance, polygon_bounds, project_onto_polyline, wrap_angle,
 };
 
