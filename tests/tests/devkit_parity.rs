@@ -11,11 +11,11 @@
 
 use carp_ingest::log::LogData;
 use carp_ingest::map::{MapModel, read_map, resolve_map};
-use carp_train::eval::MetricScores;
-use carp_train::eval::map_query::MapQuery;
-use carp_train::eval::metrics::{MetricInput, evaluate};
-use carp_train::eval::sim::{expert_state, frame_agents, window_frames};
-use carp_train::eval::{ScenarioSpec, SimConfig, VehicleParams, VehicleState};
+use carp_sim::MetricScores;
+use carp_sim::map_query::MapQuery;
+use carp_sim::metrics::{MetricInput, evaluate};
+use carp_sim::sim::{expert_state, frame_agents, window_frames};
+use carp_sim::{ScenarioSpec, SimConfig, VehicleParams, VehicleState};
 use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -293,20 +293,20 @@ fn carp_metrics_on_carp_rollouts_match_the_devkit() {
     );
 }
 
-type Planner = fn(&carp_train::eval::PlannerInput<'_>) -> carp_train::eval::Trajectory;
+type Planner = fn(&carp_sim::PlannerInput<'_>) -> carp_sim::Trajectory;
 
-fn idm_default(i: &carp_train::eval::PlannerInput<'_>) -> carp_train::eval::Trajectory {
-    carp_train::eval::planners::idm(i, &carp_train::eval::planners::IdmConfig::default())
+fn idm_default(i: &carp_sim::PlannerInput<'_>) -> carp_sim::Trajectory {
+    carp_sim::planners::idm(i, &carp_sim::planners::IdmConfig::default())
 }
 
 const PLANNERS: [(&str, Planner); 3] = [
-    ("expert", carp_train::eval::planners::log_replay),
+    ("expert", carp_sim::planners::log_replay),
     ("idm", idm_default),
-    ("cv", carp_train::eval::planners::constant_velocity),
+    ("cv", carp_sim::planners::constant_velocity),
 ];
 
 /// carp's simulation of one fixture scenario with one planner.
-fn carp_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_train::eval::ScenarioResult {
+fn carp_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_sim::ScenarioResult {
     let token = sc["token"].as_str().unwrap();
     let frame = c
         .log
@@ -317,7 +317,7 @@ fn carp_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_train::eva
     let spec = ScenarioSpec::at_frame(c.log, frame, sc["scenario_type"].as_str().unwrap());
     let q = MapQuery::new(c.map);
     let mut planner = p;
-    carp_train::eval::simulate(c.log, &q, &spec, &mut planner, &SimConfig::default()).unwrap()
+    carp_sim::simulate(c.log, &q, &spec, &mut planner, &SimConfig::default()).unwrap()
 }
 
 /// Writes carp's rollouts of the fixture scenarios in the harness's input format to
@@ -450,8 +450,8 @@ fn ols_fixture() -> serde_json::Value {
 }
 
 /// A devkit plan `[[t_us, x, y, heading, vx], ...]` as a carp trajectory on the scenario clock.
-fn plan_trajectory(rows: &serde_json::Value, t0: i64) -> carp_train::eval::Trajectory {
-    use carp_train::eval::{Trajectory, TrajectoryPoint};
+fn plan_trajectory(rows: &serde_json::Value, t0: i64) -> carp_sim::Trajectory {
+    use carp_sim::{Trajectory, TrajectoryPoint};
     Trajectory::new(
         rows.as_array()
             .unwrap()
@@ -472,7 +472,7 @@ fn plan_trajectory(rows: &serde_json::Value, t0: i64) -> carp_train::eval::Traje
 /// box centres, timestamps, read from the regenerated log) is the one the devkit compared with.
 #[test]
 fn carp_open_loop_metrics_on_devkit_plans_match_the_devkit() {
-    use carp_train::eval::metrics::open_loop::{OlsConfig, open_loop_expert, open_loop_scores};
+    use carp_sim::metrics::open_loop::{OlsConfig, open_loop_expert, open_loop_scores};
     let fx = ols_fixture();
     let d = data();
     let cfg = OlsConfig::default();
@@ -588,9 +588,9 @@ fn carp_open_loop_metrics_on_devkit_plans_match_the_devkit() {
 /// are the devkit harness's (same poses at the devkit's sample times).
 #[test]
 fn carp_open_loop_simulation_matches_the_devkit_for_cv_and_expert() {
-    use carp_train::eval::metrics::open_loop::OlsConfig;
-    use carp_train::eval::open_loop::open_loop;
-    use carp_train::eval::planners::{constant_velocity, log_replay};
+    use carp_sim::metrics::open_loop::OlsConfig;
+    use carp_sim::open_loop::open_loop;
+    use carp_sim::planners::{constant_velocity, log_replay};
     let fx = ols_fixture();
     let d = data();
     let cfg = SimConfig::default();
