@@ -105,6 +105,7 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
     let mut per_metric: BTreeMap<String, (usize, f64)> = BTreeMap::new();
     let mut export = Vec::new();
     let mut carp_secs = Vec::new();
+    let mut ols_secs = (0.0f64, 0.0f64, 0usize);
     println!("scenario | planner | devkit score | carp metrics on the same rollout");
     for sc in fx["scenarios"]
         .as_array()
@@ -129,6 +130,10 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
             .map(|&f| expert_state(log, f, (log.frames[f].timestamp_us - t0) as f64 * 1e-6))
             .collect();
         for (key, run) in sc["runs"].as_object().context("runs")? {
+            if let Some(planner) = key.strip_prefix("ols/") {
+                ols_row(log, &q, &spec, &cfg, sc, key, planner, run, &mut ols_secs)?;
+                continue;
+            }
             let Some(rows) = run["ego"].as_array() else {
                 continue;
             };
@@ -242,6 +247,15 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
     for (m, (n, d)) in &per_metric {
         println!("  {m}: {n} differ (max |diff| {d:.4})");
     }
+    if ols_secs.2 > 0 {
+        println!(
+            "open loop: {} runs; devkit {:.3} s, carp {:.4} s per run (sim + metrics): {:.0}x",
+            ols_secs.2,
+            ols_secs.0 / ols_secs.2 as f64,
+            ols_secs.1 / ols_secs.2 as f64,
+            ols_secs.0 / ols_secs.1.max(1e-9)
+        );
+    }
     if let Some(p) = a.export {
         let tmp = p.with_extension("tmp");
         std::fs::write(
@@ -255,5 +269,74 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
             carp_secs.len()
         );
     }
+    Ok(())
+}
+
+/// One open-loop (`ols/<planner>`) run of an `open_loop.py` fixture: the devkit's OLS, carp's OLS
+/// of the devkit's own plans, and carp's OLS of its own planner of the same name; adds the
+/// devkit's and carp's seconds to `secs` (devkit, carp, runs).
+#[allow(clippy::too_many_arguments)]
+fn ols_row(
+    log: &LogData,
+    q: &MapQuery<'_>,
+    spec: &ScenarioSpec,
+    cfg: &SimConfig,
+    sc: &serde_json::Value,
+    key: &str,
+    planner: &str,
+    run: &serde_json::Value,
+    secs: &mut (f64, f64, usize),
+) -> Result<()> {
+    use carp_sim::metrics::open_loop::{OlsConfig, open_loop_expert, open_loop_scores};
+    use carp_sim::{Trajectory, TrajectoryPoint};
+    let token = &sc["token"].as_str().unwrap_or("")[..8];
+    let label = format!("{} {token}", sc["scenario_type"].as_str().unwrap_or(""));
+    let Some(dk) = run["score"].as_f64() else {
+        println!("{label} | {key} | devkit failed | |");
+        return Ok(());
+    };
+    let ols = OlsConfig::default();
+    let frames = window_frames(log, spec.frame, cfg)?;
+    let t0 = log.frames[frames[0]].timestamp_us;
+    let (_, expert) = open_loop_expert(log, &frames, frames.len() - 1, cfg.dt, &ols)?;
+    let plans: Vec<Trajectory> = run["plans"]
+        .as_array()
+        .context("ols run: plans")?
+        .iter()
+        .map(|p| {
+            Trajectory::new(
+                p.as_array()
+                    .map(|rows| {
+                        rows.iter()
+                            .map(|r| TrajectoryPoint {
+                                t: (r[0].as_i64().unwrap_or(0) - t0) as f64 * 1e-6,
+                                x: r[1].as_f64().unwrap_or(f64::NAN),
+                                y: r[2].as_f64().unwrap_or(f64::NAN),
+                                heading: r[3].as_f64().unwrap_or(f64::NAN),
+                                v: r[4].as_f64().unwrap_or(f64::NAN),
+                            })
+                            .collect()
+                    })
+                    .unwrap_or_default(),
+            )
+        })
+        .collect();
+    let on_devkit_plans = open_loop_scores(&expert, &plans, &cfg.params, &ols)?;
+    let t = Instant::now();
+    let idm_cfg = carp_sim::planners::IdmConfig::default();
+    let mut p = |i: &carp_sim::PlannerInput<'_>| match planner {
+        "expert" => carp_sim::planners::log_replay(i),
+        "idm" => carp_sim::planners::idm(i, &idm_cfg),
+        _ => carp_sim::planners::constant_velocity(i),
+    };
+    let own = carp_sim::open_loop::open_loop(log, q, spec, &mut p, cfg, &ols)?;
+    secs.1 += t.elapsed().as_secs_f64();
+    secs.0 +=
+        run["sim_seconds"].as_f64().unwrap_or(0.0) + run["metric_seconds"].as_f64().unwrap_or(0.0);
+    secs.2 += 1;
+    println!(
+        "{label} | {key} | OLS devkit {dk:.4} | carp on the devkit's plans {:.4} | carp's own {planner} {:.4}",
+        on_devkit_plans.score, own.scores.score
+    );
     Ok(())
 }
