@@ -345,6 +345,32 @@ def ego_row(s: EgoState) -> List[float]:
     ]
 
 
+def agent_rows(sample: Any, radius: float = 60.0) -> List[List[Any]]:
+    """The tracked objects of a history sample within `radius` of the ego centre:
+    [track_token, type, x, y, heading, length, width, vx, vy] (box centre)."""
+    c = sample.ego_state.center
+    out = []
+    for o in sample.observation.tracked_objects.tracked_objects:
+        b = o.box.center
+        if math.hypot(b.x - c.x, b.y - c.y) > radius:
+            continue
+        v = getattr(o, "velocity", None)
+        out.append(
+            [
+                o.track_token,
+                o.tracked_object_type.fullname,
+                _r(b.x),
+                _r(b.y),
+                _r(b.heading),
+                _r(o.box.length),
+                _r(o.box.width),
+                _r(v.x) if v is not None else 0.0,
+                _r(v.y) if v is not None else 0.0,
+            ]
+        )
+    return out
+
+
 def row_to_ego(row: List[float]) -> EgoState:
     t, x, y, h, vx, vy, ax, ay, st, yr, ya, sr = row
     return EgoState.build_from_rear_axle(
@@ -487,6 +513,9 @@ def cmd_simulate(a: argparse.Namespace) -> None:
                 sco["sim_seconds"] = round(t1 - t0, 3)
                 sco["metric_seconds"] = round(t2 - t1, 3)
                 sco["ego"] = _rows_out([ego_row(x.ego_state) for x in hist.data])
+                if mode == "r":
+                    # The agents the metrics saw (IDMAgents' vehicles + the log's open-loop types).
+                    sco["agents"] = [agent_rows(x) for x in hist.data]
                 entry["runs"][f"{mode}/{p}"] = sco
                 print(
                     f"{loc} {s['scenario_type']:28s} {s['token'][:8]} {mode}/{p:6s} score {sco['score']:.4f} "

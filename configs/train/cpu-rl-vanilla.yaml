@@ -1,0 +1,17 @@
+# CPU recipe ablation (scripts/reproduce-cpu.sh): as cpu-rl.yaml with vanilla instead of
+# consistent autoregression (paper Table "consistency": vanilla RL vs consistent RL).
+model:
+  d_model: 64
+  layers: 1
+  heads: 4
+  dropout: 0.1
+training:
+  stage: rl
+  batch_size: 16
+  lr: 3.0e-4
+  epochs: 100
+  max_steps: 600
+  checkpoint_every: 200
+  seed: 0
+ablation:
+  autoregression: vanilla

@@ -1,0 +1,124 @@
+#!/usr/bin/env bash
+# The CPU recipe of issue 11: on generated nuPlan-format data, train the transition model, an IL
+# planner and an RL planner (plus the vanilla-autoregression RL ablation) on training logs, then
+# evaluate expert, constant velocity, IDM, IL and RL on scenarios of *held-out* logs (another
+# synth seed: other logs on the same map): closed loop (CLS-NR, devkit-exact metrics), open loop
+# (devkit OLS) and carp's open-loop ADE on the held-out cache. Writes OUT/results.md.
+#
+# Usage: scripts/reproduce-cpu.sh [OUT]   (default out/reproduce-cpu; reruns resume)
+# Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=4 MINUTES=3 TM_STEPS=600 RL_STEPS=600
+#   IL_EPOCHS=6 SCENARIOS=24 ABLATION=1 (0 skips the vanilla-RL run)
+#   CARP=path/to/carp (default: a release build)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT="${1:-out/reproduce-cpu}"
+TRAIN_LOGS="${TRAIN_LOGS:-24}"
+EVAL_LOGS="${EVAL_LOGS:-4}"
+MINUTES="${MINUTES:-3}"
+TM_STEPS="${TM_STEPS:-600}"
+RL_STEPS="${RL_STEPS:-600}"
+IL_EPOCHS="${IL_EPOCHS:-6}"
+SCENARIOS="${SCENARIOS:-24}"
+ABLATION="${ABLATION:-1}"
+if [ -z "${CARP:-}" ]; then
+  cargo build --release --locked --workspace --bins
+  CARP="${CARGO_TARGET_DIR:-target}/release/carp"
+fi
+mkdir -p "$OUT"
+T0=$(date +%s)
+stamp() { echo "$(( $(date +%s) - T0 )) s  $*" | tee -a "$OUT/times.txt"; }
+: > "$OUT/times.txt"
+
+echo "== data: $TRAIN_LOGS training logs (seed 101) and $EVAL_LOGS held-out logs (seed 202), $MINUTES min each"
+for set in train eval; do
+  if [ "$set" = train ]; then n=$TRAIN_LOGS; seed=101; else n=$EVAL_LOGS; seed=202; fi
+  [ -f "$OUT/$set/cache/manifest.json" ] && continue
+  "$CARP" synth --out "$OUT/$set/synth" --logs "$n" --minutes "$MINUTES" --seed "$seed"
+  "$CARP" ingest --data "$OUT/$set/synth/data" --maps "$OUT/$set/synth/maps" --out "$OUT/$set/cache" \
+    --config configs/cache/default.yaml
+  "$CARP" cache build --index "$OUT/$set/cache/index.arrow" --config configs/cache/default.yaml \
+    --out "$OUT/$set/cache"
+done
+"$CARP" inspect "$OUT/train/cache" | tee "$OUT/train-mix.txt"
+stamp "data"
+
+echo "== train: transition model ($TM_STEPS steps) + IL planner ($IL_EPOCHS epochs)"
+sed "s/^  epochs: .*/  epochs: $IL_EPOCHS/" configs/train/cpu-il.yaml > "$OUT/il.yaml"
+"$CARP" train --config "$OUT/il.yaml" --cache "$OUT/train/cache" --out "$OUT/run-il" \
+  --transition-steps "$TM_STEPS"
+stamp "transition + IL"
+TM="$OUT/run-il/transition/checkpoints/$(cat "$OUT/run-il/transition/checkpoints/latest")"
+rl_config() { # $1 source config, $2 output
+  sed -e "s/^  max_steps: .*/  max_steps: $RL_STEPS/" -e "s|^training:|training:\n  init_from: $TM|" "$1" > "$2"
+}
+echo "== train: RL planner ($RL_STEPS PPO steps) from the frozen transition model"
+rl_config configs/train/cpu-rl.yaml "$OUT/rl.yaml"
+"$CARP" train --config "$OUT/rl.yaml" --cache "$OUT/train/cache" --out "$OUT/run-rl"
+stamp "RL"
+RUNS="il rl"
+if [ "$ABLATION" = 1 ]; then
+  echo "== train: ablation, RL with vanilla autoregression"
+  rl_config configs/train/cpu-rl-vanilla.yaml "$OUT/rl-vanilla.yaml"
+  "$CARP" train --config "$OUT/rl-vanilla.yaml" --cache "$OUT/train/cache" --out "$OUT/run-rl-vanilla"
+  stamp "RL vanilla"
+  RUNS="il rl rl-vanilla"
+fi
+TRAIN_S=$(( $(date +%s) - T0 ))
+
+echo "== eval on the held-out logs"
+EV="$OUT/train/../eval"
+for r in $RUNS; do
+  "$CARP" eval open-loop --run "$OUT/run-$r" --cache "$EV/cache" --val-every 1 --max-batches 100 --json \
+    > "$OUT/open-loop-$r.json"
+done
+"$CARP" eval closed-loop --index "$EV/cache/index.arrow" --maps "$EV/synth/maps" --out "$OUT/cl-base" \
+  --max-scenarios "$SCENARIOS" --planners expert,cv,idm --ols
+for r in $RUNS; do
+  "$CARP" eval closed-loop --index "$EV/cache/index.arrow" --maps "$EV/synth/maps" --out "$OUT/cl-$r" \
+    --max-scenarios "$SCENARIOS" --planners "" --run "$OUT/run-$r" --cache "$EV/cache" --one-hz --ols
+done
+stamp "eval"
+
+echo "== results"
+{
+  echo "# CPU recipe results"
+  echo
+  echo "Machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); load at the end $(cut -d' ' -f1-3 /proc/loadavg)."
+  echo "Data: $TRAIN_LOGS training logs, $EVAL_LOGS held-out logs x $MINUTES min. Training wall time: $TRAIN_S s."
+  echo "Command: scripts/reproduce-cpu.sh $OUT (TRAIN_LOGS=$TRAIN_LOGS EVAL_LOGS=$EVAL_LOGS MINUTES=$MINUTES TM_STEPS=$TM_STEPS IL_EPOCHS=$IL_EPOCHS RL_STEPS=$RL_STEPS SCENARIOS=$SCENARIOS)"
+  echo
+  echo "Closed loop (CLS-NR, held-out scenarios; learned planners queried at 1 Hz):"
+  echo
+  head -2 "$OUT/cl-base/summary.md"
+  tail -n +3 "$OUT/cl-base/summary.md"
+  for r in $RUNS; do tail -n +3 "$OUT/cl-$r/summary.md" | sed "s/^| model |/| $r |/"; done
+  echo
+  echo "Open loop (devkit OLS metric set, same scenarios):"
+  echo
+  head -2 "$OUT/cl-base/ols.md"
+  tail -n +3 "$OUT/cl-base/ols.md"
+  for r in $RUNS; do tail -n +3 "$OUT/cl-$r/ols.md" | sed "s/^| model |/| $r |/"; done
+  echo
+  echo "carp open-loop on the held-out cache (ADE/FDE over 8 s at 1 s steps, m):"
+  echo
+  echo "| planner | samples | top-mode ADE | selected ADE | CV ADE | selector top-1 (majority) | transition agent ADE (CV agents) | expert overlaps predicted |"
+  echo "|---|---|---|---|---|---|---|---|"
+  for r in $RUNS; do
+    python3 - "$OUT/open-loop-$r.json" "$r" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+def f(x):
+    return "n/a" if x is None else f"{x:.3f}"
+print(
+    f"| {sys.argv[2]} | {d['samples']} | {f(d['top_ade'])} | {f(d['ade'])} | {f(d['cv_ade'])} | "
+    f"{f(d['selector_accuracy'])} ({f(d['selector_majority_baseline'])}) | "
+    f"{f(d['transition_agents'][0])} ({f(d['cv_agents'][0])}) | {f(d['expert_collision_predicted'])} |"
+)
+PY
+  done
+  echo
+  echo "Stage times (s since start):"
+  echo
+  sed 's/^/    /' "$OUT/times.txt"
+} > "$OUT/results.md"
+cat "$OUT/results.md"
