@@ -105,6 +105,10 @@ pub struct OpenLoopReport {
     pub selector_majority_baseline: f64,
     /// Expected calibration error of the selector's top-1 probability (10 bins).
     pub selector_ece: f64,
+    /// The selector's 5 most frequent argmax modes as (mode, share of samples).
+    pub selector_predicted_modes: Vec<(usize, f64)>,
+    /// The 5 most frequent positive modes as (mode, share of samples).
+    pub selector_positive_modes: Vec<(usize, f64)>,
 }
 
 /// Runs `carp eval open-loop`.
@@ -220,6 +224,17 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
         println!(
             "  selector top-1 {:.3}  top-5 {:.3}  most-frequent-mode baseline {:.3}  ECE {:.3}",
             r.selector_accuracy, r.selector_top5, r.selector_majority_baseline, r.selector_ece
+        );
+        let modes = |v: &[(usize, f64)]| {
+            v.iter()
+                .map(|(m, s)| format!("{m}:{s:.2}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        println!(
+            "  selector argmax modes {}  positive modes {}  (mode:share; mode = lat * N_lon + lon)",
+            modes(&r.selector_predicted_modes),
+            modes(&r.selector_positive_modes)
         );
     }
     Ok(())
@@ -453,6 +468,12 @@ impl Acc {
             selector_top5: self.selector.top5_accuracy(),
             selector_majority_baseline: self.selector.majority_accuracy(),
             selector_ece: self.selector.ece(),
+            selector_predicted_modes: self
+                .selector
+                .most_frequent(&self.selector.predicted_counts, 5),
+            selector_positive_modes: self
+                .selector
+                .most_frequent(&self.selector.positive_counts, 5),
         }
     }
 }

@@ -122,6 +122,9 @@ pub struct SelectorStats {
     pub top5: usize,
     /// How often each mode was the positive one (for the most-frequent-mode baseline).
     pub positive_counts: Vec<usize>,
+    /// How often each mode was the selector's most probable one (to tell a selector stuck on
+    /// one mode, or on modes that never occur, from a label mismatch).
+    pub predicted_counts: Vec<usize>,
     /// Calibration bins of the top-1 probability: (sum of confidences, hits, count), 10 bins.
     pub bins: [(f64, usize, usize); 10],
 }
@@ -131,6 +134,7 @@ impl SelectorStats {
     pub fn add(&mut self, probs: &[f32], positive: usize) {
         if self.positive_counts.len() < probs.len() {
             self.positive_counts.resize(probs.len(), 0);
+            self.predicted_counts.resize(probs.len(), 0);
         }
         let mut order: Vec<usize> = (0..probs.len()).collect();
         // Most probable first; ties to the lower index (as the planner's argmax).
@@ -142,6 +146,7 @@ impl SelectorStats {
         if positive < self.positive_counts.len() {
             self.positive_counts[positive] += 1;
         }
+        self.predicted_counts[top] += 1;
         let conf = f64::from(probs[top]).clamp(0.0, 1.0);
         let bin = ((conf * 10.0) as usize).min(9);
         self.bins[bin].0 += conf;
@@ -164,6 +169,18 @@ impl SelectorStats {
     pub fn majority_accuracy(&self) -> f64 {
         let best = self.positive_counts.iter().copied().max().unwrap_or(0);
         best as f64 / self.samples.max(1) as f64
+    }
+
+    /// The `k` most frequent modes of `counts` as (mode, share of samples), most frequent first.
+    pub fn most_frequent(&self, counts: &[usize], k: usize) -> Vec<(usize, f64)> {
+        let mut order: Vec<usize> = (0..counts.len()).filter(|&m| counts[m] > 0).collect();
+        order.sort_by(|&x, &y| counts[y].cmp(&counts[x]).then(x.cmp(&y)));
+        let n = self.samples.max(1) as f64;
+        order
+            .into_iter()
+            .take(k)
+            .map(|m| (m, counts[m] as f64 / n))
+            .collect()
     }
 
     /// Expected calibration error of the top-1 probability over 10 equal-width bins:
@@ -226,6 +243,12 @@ mod tests {
         assert!((s.top5_accuracy() - 2.0 / 3.0).abs() < 1e-12);
         // Mode 2 is positive twice: always answering it is right 2 of 3 times.
         assert!((s.majority_accuracy() - 2.0 / 3.0).abs() < 1e-12);
+        // Argmax modes: 2, 0, 1 once each; positives: 2 twice, 0 once.
+        assert_eq!(s.predicted_counts, vec![1, 1, 1, 0, 0, 0]);
+        let pos = s.most_frequent(&s.positive_counts, 5);
+        assert_eq!(pos.len(), 2);
+        assert_eq!((pos[0].0, pos[1].0), (2, 0));
+        assert!((pos[0].1 - 2.0 / 3.0).abs() < 1e-12);
         // Bins: 0.7 (hit) in bin 7, 0.5 (miss) in bin 5, 0.95 (miss) in bin 9.
         // ECE = (1/3)|0.7 - 1| + (1/3)|0.5 - 0| + (1/3)|0.95 - 0| = (0.3 + 0.5 + 0.95) / 3.
         let want = (0.3 + 0.5 + 0.95) / 3.0;

@@ -1,4 +1,11 @@
 //! Non-reactive transition model beta: s_0 -> every agent's future over T (one shot), L1 loss.
+//!
+//! The head predicts a residual on top of constant-velocity extrapolation of each agent's present
+//! state, in the agent's own frame (x along its heading). The paper only says the agent features
+//! "are decoded into future trajectories" (§3.2); decoding them as a correction to constant
+//! velocity means a fresh or under-trained model starts at the constant-velocity baseline instead
+//! of having to learn velocity integration from anchor-frame coordinates (which it did not within
+//! CPU-scale budgets: agent ADE 8.7 m vs 3.1 m for constant velocity).
 
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
@@ -8,7 +15,8 @@ use super::encoder::Backbone;
 use crate::config::TrainConfig;
 use crate::tensors::BatchTensors;
 
-/// Backbone + per-agent MLP decoding T x (dx, dy, dheading) offsets from the present pose.
+/// Backbone + per-agent MLP decoding T x (dx, dy, dheading) residuals, in the agent's frame, on
+/// top of the constant-velocity extrapolation of its present pose.
 #[derive(Module, Debug)]
 pub struct TransitionModel {
     /// Scene encoder.
@@ -18,6 +26,9 @@ pub struct TransitionModel {
     /// T.
     #[module(skip)]
     pub steps: usize,
+    /// Seconds per future step (for the constant-velocity extrapolation).
+    #[module(skip)]
+    pub dt: f32,
 }
 
 impl TransitionModel {
@@ -29,27 +40,45 @@ impl TransitionModel {
             backbone: Backbone::new(cfg, dev),
             head: Mlp::new(d, d, t * 3, dev),
             steps: t,
+            dt: cfg.features.future_step_s as f32,
         }
     }
 
-    /// Predicted agent futures [B, N, T, 3] in the anchor frame.
+    /// Predicted agent futures [B, N, T, 3] in the anchor frame: constant velocity (the last
+    /// history frame's velocity, heading kept) plus the head's residual rotated out of the agent
+    /// frame. Residual units grow with the horizon (k m and 0.1 k rad at step k) since the
+    /// deviation from constant velocity does.
     pub fn forward(&self, bt: &BatchTensors) -> Tensor<4> {
         let [b, n, h1, _] = bt.agents.dims();
+        let dev = bt.agents.device();
         let scene = self.backbone.encode(bt, None);
         let d = scene.tokens.dims()[2];
+        let t = self.steps;
         let agent_tok = scene.tokens.slice([0..b, 1..1 + n, 0..d]);
-        // Offsets in units of 10 m / 1 rad so a freshly initialised head starts at a useful scale.
-        let scale =
-            Tensor::<1>::from_floats([10.0, 10.0, 1.0], &bt.agents.device()).reshape([1, 1, 1, 3]);
-        let delta: Tensor<4> = self.head.forward(agent_tok).reshape([b, n, self.steps, 3]) * scale;
-        let last = bt.agents.clone().slice([0..b, 0..n, h1 - 1..h1, 0..4]);
-        let xy = last.clone().slice([0..b, 0..n, 0..1, 0..2]);
-        let h = last
-            .clone()
-            .slice([0..b, 0..n, 0..1, 3..4])
-            .atan2(last.slice([0..b, 0..n, 0..1, 2..3]));
-        let cur = Tensor::cat(vec![xy, h], 3);
-        delta + cur
+        let units: Vec<f32> = (1..=t)
+            .flat_map(|k| [k as f32, k as f32, 0.1 * k as f32])
+            .collect();
+        let units = Tensor::<1>::from_floats(units.as_slice(), &dev).reshape([1, 1, t, 3]);
+        let delta: Tensor<4> = self.head.forward(agent_tok).reshape([b, n, t, 3]) * units;
+        let last = bt.agents.clone().slice([0..b, 0..n, h1 - 1..h1, 0..6]);
+        let ch = |i: usize| last.clone().slice([0..b, 0..n, 0..1, i..i + 1]);
+        let (cos, sin) = (ch(2), ch(3));
+        let h = sin.clone().atan2(cos.clone());
+        // Unit heading vector (the cache stores cos/sin; renormalise against quantisation).
+        let norm = (cos.clone().powi_scalar(2) + sin.clone().powi_scalar(2))
+            .sqrt()
+            .clamp_min(1e-6);
+        let (c, s) = (cos / norm.clone(), sin / norm);
+        let time: Vec<f32> = (1..=t).map(|k| k as f32 * self.dt).collect();
+        let time = Tensor::<1>::from_floats(time.as_slice(), &dev).reshape([1, 1, t, 1]);
+        let cv_x = ch(0) + ch(4) * time.clone();
+        let cv_y = ch(1) + ch(5) * time;
+        let dx = delta.clone().slice([0..b, 0..n, 0..t, 0..1]);
+        let dy = delta.clone().slice([0..b, 0..n, 0..t, 1..2]);
+        let dh = delta.slice([0..b, 0..n, 0..t, 2..3]);
+        let x = cv_x + dx.clone() * c.clone() - dy.clone() * s.clone();
+        let y = cv_y + dx * s + dy * c;
+        Tensor::cat(vec![x, y, dh + h], 3)
     }
 
     /// L1 on valid future steps: mean over valid (agent, step) of |dx| + |dy| + |dh|.
@@ -61,5 +90,89 @@ impl TransitionModel {
             .squeeze_dim(3);
         let count = valid.clone().sum().clamp_min(1.0);
         (l1 * valid).sum() / count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::diagnostics::constant_velocity_agents;
+    use crate::testkit;
+    use burn::module::Param;
+    use burn::nn::LinearConfig;
+    use burn::nn::Initializer;
+    use burn::tensor::TensorData;
+    use carp_cache::Dims;
+
+    fn model_and_batch(bias: Option<Vec<f32>>) -> (Vec<f32>, carp_cache::Batch, TrainConfig) {
+        let _g = testkit::rng_lock();
+        let mut cfg = TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.layers = 1;
+        cfg.model.heads = 2;
+        let dev = Device::flex();
+        let mut m = TransitionModel::new(&cfg, &dev);
+        let t = cfg.features.future_steps;
+        let mut l2 = LinearConfig::new(16, t * 3)
+            .with_initializer(Initializer::Zeros)
+            .init(&dev);
+        if let Some(bv) = bias {
+            l2.bias = Some(Param::from_tensor(Tensor::from_data(
+                TensorData::new(bv, [t * 3]),
+                &dev,
+            )));
+        }
+        m.head.l2 = l2;
+        let mut batch = testkit::synthetic_batch(&cfg.features, 2, 5);
+        // Turn agent 1 of sample 0 to heading 90 deg (cos 0, sin 1) in every history frame.
+        let d = Dims::from_config(&cfg.features);
+        for k in 0..d.h1 {
+            let o = (d.h1 + k) * carp_cache::batch::D_A;
+            batch.agents[o + 2] = 0.0;
+            batch.agents[o + 3] = 1.0;
+        }
+        let bt = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        let pred = crate::tensors::to_vec(m.forward(&bt));
+        (pred, batch, cfg)
+    }
+
+    #[test]
+    fn zero_residual_is_constant_velocity() {
+        let (pred, batch, cfg) = model_and_batch(None);
+        let f = &cfg.features;
+        let dims = (f.num_agents, f.history_frames, f.future_steps);
+        let cv = constant_velocity_agents(&batch, dims, f.future_step_s as f32);
+        assert_eq!(pred.len(), cv.len());
+        for (i, (p, c)) in pred.iter().zip(&cv).enumerate() {
+            assert!((p - c).abs() < 1e-4, "value {i}: model {p} vs constant velocity {c}");
+        }
+    }
+
+    #[test]
+    fn residual_is_in_the_agent_frame_and_grows_with_the_horizon() {
+        // Bias: +1 unit along the agent's heading at every step (k m at step k), no lateral, no
+        // heading change. Agent 1 of sample 0 heads +y, the others +x.
+        let t = testkit::tiny_features().future_steps;
+        let bias: Vec<f32> = (0..t).flat_map(|_| [1.0, 0.0, 0.0]).collect();
+        let (pred, batch, cfg) = model_and_batch(Some(bias));
+        let f = &cfg.features;
+        let (n, h1) = (f.num_agents, f.history_frames);
+        let cv = constant_velocity_agents(&batch, (n, h1, t), f.future_step_s as f32);
+        for i in (0..n).filter(|&i| batch.agents_mask[i * h1 + h1 - 1]) {
+            let a = ((h1 - 1) + i * h1) * carp_cache::batch::D_A;
+            let h = batch.agents[a + 3].atan2(batch.agents[a + 2]);
+            for k in 0..t {
+                let p = (i * t + k) * 3;
+                let want = ((k + 1) as f32 * h.cos(), (k + 1) as f32 * h.sin());
+                let got = (pred[p] - cv[p], pred[p + 1] - cv[p + 1]);
+                assert!(
+                    (got.0 - want.0).abs() < 1e-4 && (got.1 - want.1).abs() < 1e-4,
+                    "agent {i} step {k}: offset {got:?}, want {want:?}"
+                );
+            }
+        }
     }
 }
