@@ -131,6 +131,8 @@ pub fn rollout(
         .atan2(alast.clone().slice([0..b, 0..n, 2..3]));
     let mut a_pose = Tensor::cat(vec![alast.clone().slice([0..b, 0..n, 0..2]), ah], 2);
     let mut a_vel = alast.slice([0..b, 0..n, 4..6]);
+    let timeline = agent_timeline(bt, pred, &gen_.ivm, steps, dt);
+    let w = gen_.ivm.window.max(1);
     let (lon, rk, hk) = (
         f1(&spec.lon, &dev),
         f1(&spec.route_keep, &dev),
@@ -160,6 +162,17 @@ pub fn rollout(
             ego_vel: vel.clone(),
             agent_pose: a_pose.clone().select(0, bidx.clone()),
             agent_vel: a_vel.clone().select(0, bidx.clone()),
+            agent_window: timeline
+                .0
+                .clone()
+                .slice([0..b, 0..n, t..t + w, 0..5])
+                .select(0, bidx.clone()),
+            agent_window_valid: timeline
+                .1
+                .clone()
+                .slice([0..b, 0..n, t..t + w])
+                .select(0, bidx.clone()),
+            window_dt: dt,
         };
         let o = gen_.step(enc, &scene, &view, lon.clone(), rk.clone(), hk.clone());
         let action = match noise {
@@ -183,6 +196,70 @@ pub fn rollout(
     out
 }
 
+/// Every agent's poses on the rollout grid from `window - 1` steps before the anchor time to
+/// `steps - 1` after it: ([B, N, window - 1 + steps, 5] of x, y, heading, vx, vy in the anchor
+/// frame, [B, N, window - 1 + steps] validity). Entries at or before the anchor time are logged
+/// history frames (`history_stride` frames per step back from the present one); later ones are
+/// the transition model's predictions `pred`, with velocities by finite differences as the
+/// rollout moves the agents. The view of step t takes entries t..t + window.
+pub fn agent_timeline(
+    bt: &BatchTensors,
+    pred: &Tensor<4>,
+    ivm: &crate::model::ivm::IvmOptions,
+    steps: usize,
+    dt: f32,
+) -> (Tensor<4>, Tensor<3>) {
+    let dev = bt.agents.device();
+    let [b, n, h1, _] = bt.agents.dims();
+    let w = ivm.window.max(1);
+    let frame = |fi: usize| {
+        let a: Tensor<3> = bt
+            .agents
+            .clone()
+            .slice([0..b, 0..n, fi..fi + 1, 0..6])
+            .reshape([b, n, 6]);
+        let h = a
+            .clone()
+            .slice([0..b, 0..n, 3..4])
+            .atan2(a.clone().slice([0..b, 0..n, 2..3]));
+        let pose = Tensor::cat(
+            vec![a.clone().slice([0..b, 0..n, 0..2]), h, a.slice([0..b, 0..n, 4..6])],
+            2,
+        );
+        let v: Tensor<2> = bt
+            .agents_valid
+            .clone()
+            .slice([0..b, 0..n, fi..fi + 1])
+            .reshape([b, n]);
+        (pose, v)
+    };
+    let (mut poses, mut valid) = (vec![], vec![]);
+    for k in (0..w).rev() {
+        // Window entry k steps before the anchor time.
+        let back = k * ivm.history_stride.max(1);
+        if back < h1 {
+            let (p, v) = frame(h1 - 1 - back);
+            poses.push(p);
+            valid.push(v);
+        } else {
+            poses.push(Tensor::zeros([b, n, 5], &dev));
+            valid.push(Tensor::zeros([b, n], &dev));
+        }
+    }
+    let present_valid = valid[w - 1].clone();
+    let mut prev: Tensor<3> = poses[w - 1].clone().slice([0..b, 0..n, 0..2]);
+    let t_pred = pred.dims()[2];
+    for t in 0..steps.saturating_sub(1).min(t_pred) {
+        let p: Tensor<3> = pred.clone().slice([0..b, 0..n, t..t + 1, 0..3]).reshape([b, n, 3]);
+        let xy = p.clone().slice([0..b, 0..n, 0..2]);
+        let vel = (xy.clone() - prev).div_scalar(dt);
+        prev = xy;
+        poses.push(Tensor::cat(vec![p, vel], 2));
+        valid.push(present_valid.clone());
+    }
+    (Tensor::stack(poses, 2), Tensor::stack(valid, 2))
+}
+
 /// Moves a view set to another device through the host (e.g. a no-grad rollout to the
 /// autodiff device of the update).
 pub fn view_to_device(v: &ViewState, dev: &Device) -> ViewState {
@@ -190,6 +267,8 @@ pub fn view_to_device(v: &ViewState, dev: &Device) -> ViewState {
         |t: &Tensor<2>| Tensor::<2>::from_data(TensorData::new(to_vec(t.clone()), t.dims()), dev);
     let mv3 =
         |t: &Tensor<3>| Tensor::<3>::from_data(TensorData::new(to_vec(t.clone()), t.dims()), dev);
+    let mv4 =
+        |t: &Tensor<4>| Tensor::<4>::from_data(TensorData::new(to_vec(t.clone()), t.dims()), dev);
     ViewState {
         batch_idx: v.batch_idx.clone(),
         route_idx: v.route_idx.clone(),
@@ -197,6 +276,9 @@ pub fn view_to_device(v: &ViewState, dev: &Device) -> ViewState {
         ego_vel: mv2(&v.ego_vel),
         agent_pose: mv3(&v.agent_pose),
         agent_vel: mv3(&v.agent_vel),
+        agent_window: mv4(&v.agent_window),
+        agent_window_valid: mv3(&v.agent_window_valid),
+        window_dt: v.window_dt,
     }
 }
 
@@ -273,5 +355,67 @@ mod tests {
         let moved = rollout_of(&planner, &cfg, &batch, &p3);
         let diff: f32 = moved.iter().zip(&base).map(|(a, b)| (a - b).abs()).sum();
         assert!(diff > 1e-4, "valid agent had no effect ({diff})");
+    }
+
+    #[test]
+    fn views_carry_each_agents_window_from_history_then_predictions() {
+        let _g = testkit::rng_lock();
+        let mut cfg = crate::TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.layers = 1;
+        cfg.model.heads = 2;
+        let dev = Device::flex();
+        let planner = Planner::new(&cfg, &dev).valid();
+        assert_eq!(planner.generator.ivm.window, 2, "4 frames at 0.5 s -> poses at -1 s, 0 s");
+        let d = Dims::from_config(&cfg.features);
+        let batch = testkit::synthetic_batch(&cfg.features, 1, 3);
+        let bt = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        let pred: Vec<f32> = (0..d.n * d.t)
+            .flat_map(|k| [100.0 + k as f32, -(k as f32), 0.25])
+            .collect();
+        let predt = Tensor::<4>::from_data(TensorData::new(pred.clone(), [1, d.n, d.t, 3]), &dev);
+        let spec = ViewSpec::positive(&bt, d.lon);
+        let enc = planner.generator_backbone(cfg.ablation.backbone_sharing);
+        let ro = rollout(&planner.generator, enc, &bt, &predt, &spec, 3, 1.0, None);
+        let da = carp_cache::batch::D_A;
+        // Logged frame `f` of agent `i` as (x, y, heading, vx, vy).
+        let logged = |i: usize, f: usize| {
+            let a = &batch.agents[(i * d.h1 + f) * da..(i * d.h1 + f + 1) * da];
+            [a[0], a[1], a[3].atan2(a[2]), a[4], a[5]]
+        };
+        let predicted = |i: usize, t: usize| {
+            let p = &pred[(i * d.t + t) * 3..(i * d.t + t) * 3 + 3];
+            let prev = if t == 0 {
+                let l = logged(i, d.h1 - 1);
+                [l[0], l[1]]
+            } else {
+                [pred[(i * d.t + t - 1) * 3], pred[(i * d.t + t - 1) * 3 + 1]]
+            };
+            [p[0], p[1], p[2], p[0] - prev[0], p[1] - prev[1]]
+        };
+        for (t, view) in ro.views.iter().enumerate() {
+            let win = to_vec(view.agent_window.clone());
+            assert_eq!(view.agent_window.dims(), [1, d.n, 2, 5]);
+            for i in 0..d.n {
+                let want: Vec<[f32; 5]> = match t {
+                    // Step 0: the frame 1 s (2 frames) before the present, then the present.
+                    0 => vec![logged(i, d.h1 - 3), logged(i, d.h1 - 1)],
+                    1 => vec![logged(i, d.h1 - 1), predicted(i, 0)],
+                    _ => vec![predicted(i, t - 2), predicted(i, t - 1)],
+                };
+                for (k, w) in want.iter().enumerate() {
+                    let got = &win[(i * 2 + k) * 5..(i * 2 + k + 1) * 5];
+                    for c in 0..5 {
+                        assert!(
+                            (got[c] - w[c]).abs() < 1e-4,
+                            "step {t} agent {i} entry {k}: {got:?} vs {w:?}"
+                        );
+                    }
+                }
+            }
+        }
     }
 }

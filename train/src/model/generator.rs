@@ -74,6 +74,8 @@ impl Generator {
             .min(f.num_map_lanes)
             .max(1.min(f.num_map_lanes));
         let k_polys = km.saturating_sub(k_lanes).min(f.num_map_polygons);
+        let (window, history_stride) =
+            IvmOptions::window_for(f.history_frames, f.history_step_s, f.future_step_s);
         Self {
             backbone: Backbone::new(cfg, dev),
             mode_proj: LinearConfig::new(2 * d, d).init(dev),
@@ -88,6 +90,8 @@ impl Generator {
                 k_lanes,
                 k_polys: k_polys.max(1.min(f.num_map_polygons)),
                 kr: f.knn_route_points.max(1),
+                window,
+                history_stride,
             },
             consistent: a.autoregression == Autoregression::Consistent,
             lon_lat: a.mode_type == ModeType::LonLat,

@@ -1,10 +1,13 @@
-//! Invariant-view module, on the device, at every rollout step: K nearest agents (at their
-//! predicted poses for step t) and K nearest lanes / polygons to the current ego pose, K_r route
-//! points from the route point nearest the ego, all re-centred and rotated to the ego pose, with
-//! time indices shifted so the current step is t = 0.
+//! Invariant-view module, on the device, at every rollout step: K nearest agents (each with its
+//! window of past poses up to its predicted pose for step t, paper §3.2 "agent information ...
+//! poses for the past H time steps") and K nearest lanes / polygons to the current ego pose, K_r
+//! route points from the route point nearest the ego, all re-centred and rotated to the ego pose,
+//! with time stamps shifted so the current step is t = 0 (earlier poses negative seconds).
 //!
-//! Simplification: each agent enters a step's view as its one pose at that step (with velocity,
-//! size and category), not as the paper's window of its last H poses.
+//! The window is on the rollout's time grid: `window` poses `dt` apart covering the history span
+//! of s_0 (2 s of history at 1 s steps: poses at t - 2, t - 1, t), taken from the logged history
+//! while they lie before the anchor time and from the transition model's predictions after it.
+//! The ego token is still its one current pose.
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use carp_cache::batch::{D_A, D_M};
@@ -26,6 +29,20 @@ pub struct IvmOptions {
     pub k_polys: usize,
     /// K_r route points.
     pub kr: usize,
+    /// Poses per agent in a step's view (1 = the current pose only).
+    pub window: usize,
+    /// History frames per rollout step (rollout step / history step), to pick the logged poses
+    /// of the window that lie before the anchor time.
+    pub history_stride: usize,
+}
+
+impl IvmOptions {
+    /// Window length and history stride for history frames `h1` `history_step_s` apart and
+    /// rollout steps of `step_s`: as many poses `step_s` apart as the history span holds.
+    pub fn window_for(h1: usize, history_step_s: f64, step_s: f64) -> (usize, usize) {
+        let stride = (step_s / history_step_s).round().max(1.0) as usize;
+        (1 + h1.saturating_sub(1) / stride, stride)
+    }
 }
 
 /// Per-batch (s_0) tensors the IVM gathers from.
@@ -102,6 +119,13 @@ pub struct ViewState {
     pub agent_pose: Tensor<3>,
     /// [X, N, 2] agent velocities (anchor frame).
     pub agent_vel: Tensor<3>,
+    /// [X, N, W, 5] each agent's window (x, y, heading, vx, vy; anchor frame), oldest first,
+    /// the last entry being `agent_pose` / `agent_vel`.
+    pub agent_window: Tensor<4>,
+    /// [X, N, W] 1 where the window pose exists.
+    pub agent_window_valid: Tensor<3>,
+    /// Seconds between window poses.
+    pub window_dt: f32,
 }
 
 impl ViewState {
@@ -110,6 +134,7 @@ impl ViewState {
         let mut bi = Vec::new();
         let mut ri = Vec::new();
         let (mut ep, mut ev, mut ap, mut av) = (vec![], vec![], vec![], vec![]);
+        let (mut aw, mut awv, mut wdt) = (vec![], vec![], 1.0);
         for v in views {
             bi.extend(v.batch_idx);
             ri.extend(v.route_idx);
@@ -117,6 +142,9 @@ impl ViewState {
             ev.push(v.ego_vel);
             ap.push(v.agent_pose);
             av.push(v.agent_vel);
+            aw.push(v.agent_window);
+            awv.push(v.agent_window_valid);
+            wdt = v.window_dt;
         }
         Self {
             batch_idx: bi,
@@ -125,6 +153,9 @@ impl ViewState {
             ego_vel: Tensor::cat(ev, 0),
             agent_pose: Tensor::cat(ap, 0),
             agent_vel: Tensor::cat(av, 0),
+            agent_window: Tensor::cat(aw, 0),
+            agent_window_valid: Tensor::cat(awv, 0),
+            window_dt: wdt,
         }
     }
 }
@@ -134,7 +165,7 @@ impl ViewState {
 pub struct ViewTokens {
     /// Ego [X, 1, 1, D_A].
     pub ego: (Tensor<4>, Tensor<3>),
-    /// Agents [X, Ka, 1, D_A].
+    /// Agents [X, Ka, W, D_A] (their windows of poses as points).
     pub agents: (Tensor<4>, Tensor<3>),
     /// Lanes [X, Kl, Np, 3 D_M].
     pub lanes: (Tensor<4>, Tensor<3>),
@@ -287,33 +318,43 @@ pub fn view_tokens(
     );
     let ego = (to_local(ego_pt, &[0], &f), Tensor::ones([x, 1, 1], &dev));
 
-    // Agents at this step.
+    // Agents at this step, each with its window of poses as points.
     let attr = scene
         .agents_attr
         .clone()
         .select(0, bidx.clone())
         .reshape([x, n, 1, D_A]);
+    let w = view.agent_window.dims()[2];
     let valid = scene.agents_valid.clone().select(0, bidx.clone());
-    let ap: Tensor<4> = view.agent_pose.clone().reshape([x, n, 1, 3]);
-    let av: Tensor<4> = view.agent_vel.clone().reshape([x, n, 1, 2]);
-    let ah = ap.clone().slice([0..x, 0..n, 0..1, 2..3]);
+    let win = view.agent_window.clone();
+    let wch = |a: usize, b: usize| win.clone().slice([0..x, 0..n, 0..w, a..b]);
+    let ah = wch(2, 3);
+    let times: Vec<f32> = (0..w)
+        .map(|k| -((w - 1 - k) as f32) * view.window_dt)
+        .collect();
+    let times = Tensor::<1>::from_floats(times.as_slice(), &dev)
+        .reshape([1, 1, w, 1])
+        .repeat_dim(0, x)
+        .repeat_dim(1, n);
     let pts = Tensor::cat(
         vec![
-            ap.clone().slice([0..x, 0..n, 0..1, 0..2]),
+            wch(0, 2),
             ah.clone().cos(),
             ah.sin(),
-            av,
-            attr.clone().slice([0..x, 0..n, 0..1, 6..8]),
-            attr.clone().slice([0..x, 0..n, 0..1, 8..9]).zeros_like(),
-            attr.slice([0..x, 0..n, 0..1, 9..10]),
+            wch(3, 5),
+            attr.clone()
+                .slice([0..x, 0..n, 0..1, 6..8])
+                .repeat_dim(2, w),
+            times,
+            attr.slice([0..x, 0..n, 0..1, 9..10]).repeat_dim(2, w),
         ],
         3,
     );
     let mut pts = to_local(pts, &[0], &f);
     if opt.transform {
         // Rotate the velocity channels too.
-        let vxa = pts.clone().slice([0..x, 0..n, 0..1, 4..5]);
-        let vya = pts.clone().slice([0..x, 0..n, 0..1, 5..6]);
+        let vxa = pts.clone().slice([0..x, 0..n, 0..w, 4..5]);
+        let vya = pts.clone().slice([0..x, 0..n, 0..w, 5..6]);
         let rv = Tensor::cat(
             vec![
                 vxa.clone() * co.clone() + vya.clone() * si.clone(),
@@ -321,26 +362,32 @@ pub fn view_tokens(
             ],
             3,
         );
-        pts = pts.slice_assign([0..x, 0..n, 0..1, 4..6], rv);
+        pts = pts.slice_assign([0..x, 0..n, 0..w, 4..6], rv);
     }
+    // A window pose counts only for an agent present at the anchor time.
+    let wvalid = view.agent_window_valid.clone() * valid.clone().reshape([x, n, 1]);
+    let ap = view.agent_pose.clone();
     let agents = if opt.knn && opt.ka < n {
-        let d: Tensor<2> = (ap.clone().slice([0..x, 0..n, 0..1, 0..1]) - ex.clone())
-            .powi_scalar(2)
-            .reshape([x, n])
-            + (ap.slice([0..x, 0..n, 0..1, 1..2]) - ey.clone())
+        let d: Tensor<2> = (ap.clone().slice([0..x, 0..n, 0..1]).reshape([x, n, 1, 1])
+            - ex.clone())
+        .powi_scalar(2)
+        .reshape([x, n])
+            + (ap.slice([0..x, 0..n, 1..2]).reshape([x, n, 1, 1]) - ey.clone())
                 .powi_scalar(2)
                 .reshape([x, n])
             + (valid.clone().neg() + 1.0).mul_scalar(1e9);
         let idx = nearest(d, opt.ka);
-        let g = pts
-            .reshape([x, n, D_A])
-            .gather(1, idx.clone().unsqueeze_dim::<3>(2).repeat_dim(2, D_A));
-        (
-            g.reshape([x, opt.ka, 1, D_A]),
-            valid.gather(1, idx).reshape([x, opt.ka, 1]),
-        )
+        let g = pts.gather(
+            1,
+            idx.clone()
+                .reshape([x, opt.ka, 1, 1])
+                .repeat_dim(2, w)
+                .repeat_dim(3, D_A),
+        );
+        let gv = wvalid.gather(1, idx.reshape([x, opt.ka, 1]).repeat_dim(2, w));
+        (g, gv)
     } else {
-        (pts, valid.reshape([x, n, 1]))
+        (pts, wvalid)
     };
 
     // Map elements.
@@ -418,13 +465,23 @@ mod tests {
             [1, 4, 3],
             &dev,
         );
+        // Windows of 2 poses 1 s apart: each agent 5 m further back (-x) a second earlier at
+        // 5 m/s; agent 1's earlier pose is missing.
+        let xs = [30.0f32, 12.0, 9.0, 10.0];
+        let win: Vec<f32> = xs
+            .iter()
+            .flat_map(|&x| [x - 5.0, 0.0, 0.0, 5.0, 0.0, x, 0.0, 0.0, 5.0, 0.0])
+            .collect();
         let view = ViewState {
             batch_idx: vec![0],
             route_idx: vec![0],
             ego_pose: ego,
             ego_vel: tn(&[0.0, 0.0], [1, 2], &dev),
             agent_pose: ap,
-            agent_vel: tn(&[0.0; 8], [1, 4, 2], &dev),
+            agent_vel: tn(&[5.0, 0.0, 5.0, 0.0, 5.0, 0.0, 5.0, 0.0], [1, 4, 2], &dev),
+            agent_window: tn(&win, [1, 4, 2, 5], &dev),
+            agent_window_valid: tn(&[1.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0], [1, 4, 2], &dev),
+            window_dt: 1.0,
         };
         let opt = IvmOptions {
             transform: true,
@@ -433,12 +490,20 @@ mod tests {
             k_lanes: 2,
             k_polys: 1,
             kr: 4,
+            window: 2,
+            history_stride: 2,
         };
         let tok = view_tokens(&scene, &view, &opt, tn(&[1.0], [1], &dev));
+        assert_eq!(tok.agents.0.dims(), [1, 2, 2, D_A]);
         let ag = to_vec(tok.agents.0);
-        let xs: Vec<f32> = (0..2).map(|k| ag[k * D_A]).collect();
-        assert_eq!(xs, vec![-1.0, 2.0], "local x of the two nearest agents");
-        assert_eq!(to_vec(tok.agents.1), vec![1.0, 1.0]);
+        // Nearest first: slot 2 (window x 4, 9 -> local -6, -1), then slot 1 (7, 12 -> -3, 2);
+        // time stamps -1 s and 0 s; velocity 5 m/s along the ego's heading.
+        let xs: Vec<f32> = (0..4).map(|k| ag[k * D_A]).collect();
+        assert_eq!(xs, vec![-6.0, -1.0, -3.0, 2.0], "local x of the window poses");
+        let ts: Vec<f32> = (0..4).map(|k| ag[k * D_A + 8]).collect();
+        assert_eq!(ts, vec![-1.0, 0.0, -1.0, 0.0], "time stamps of the window poses");
+        assert!((0..4).all(|k| ag[k * D_A + 4] == 5.0 && ag[k * D_A + 5] == 0.0));
+        assert_eq!(to_vec(tok.agents.1), vec![1.0, 1.0, 0.0, 1.0]);
         // Route 0 runs along y = 0 with 3 m spacing from x = 0: the nearest point to x = 10 is
         // x = 9 (index 3), so K_r = 4 points are x = 9, 12, 15, 18 -> local -1, 2, 5, 8.
         let rt = to_vec(tok.route.0);
@@ -450,6 +515,16 @@ mod tests {
         let per_elem = d.np * 3 * D_M;
         assert_eq!(ln[1], 0.0);
         assert_eq!(ln[per_elem + 1].abs(), 3.5);
+    }
+
+    #[test]
+    fn window_covers_the_history_span_on_the_rollout_grid() {
+        // 21 frames at 0.1 s, 1 s steps: poses at -2, -1, 0 s, 10 history frames per step.
+        assert_eq!(IvmOptions::window_for(21, 0.1, 1.0), (3, 10));
+        // The testkit: 4 frames at 0.5 s, 1 s steps: -1 s and 0 s.
+        assert_eq!(IvmOptions::window_for(4, 0.5, 1.0), (2, 2));
+        // One frame of history: the current pose only.
+        assert_eq!(IvmOptions::window_for(1, 0.1, 1.0), (1, 10));
     }
 
     #[test]

@@ -1,0 +1,176 @@
+//! End to end on tiny generated data: `carp synth` -> ingest (index + map pack) -> cache build ->
+//! stage 1 (transition model) -> stage 2 (IL) -> plan, and the trained planner's open-loop
+//! diagnostics against their baselines on its own training log: the planner's ADE below
+//! constant velocity from the present ego state, and the transition model's agent ADE below
+//! constant-velocity agents. Each is computed independently here from the logged futures.
+
+use std::path::Path;
+
+use carp_cache::batch::D_A;
+use carp_cache::{Batch, BuildOptions, Dims, Loader, LoaderOptions, build_cache};
+use carp_features::FeatureConfig;
+use carp_ingest::index::{ScenarioFilter, build_index, write_index};
+use carp_ingest::map::{discover_maps, read_map};
+use carp_ingest::mappack::{DrivableRaster, MapPack, write_pack};
+use carp_train::TrainConfig;
+use carp_train::config::Stage;
+use carp_train::device::{DeviceChoice, select};
+use carp_train::diagnostics::{AgentErrors, add_agent_errors, constant_velocity_agents};
+use carp_train::model::Planner;
+use carp_train::plan::plan;
+use carp_train::run::{TrainOptions, train};
+
+/// Generated log -> cache in `out`; returns the batches (in order) and the map's raster.
+fn cache(out: &Path, cfg: &FeatureConfig) -> (Vec<Batch>, DrivableRaster) {
+    // Seed 5 drives from the first frame (the default mix of other seeds starts many logs stuck
+    // at standstill, where constant velocity is exact and no planner can beat it).
+    let rep = carp_synth::synth(&carp_synth::SynthOptions {
+        out: out.join("synth"),
+        seed: 5,
+        logs: 1,
+        minutes_per_log: 2.5,
+        location: "us-nv-las-vegas-strip".into(),
+        agent_density: 1.0,
+    })
+    .unwrap();
+    let idx = build_index(&rep.db_paths, &ScenarioFilter::default(), 10);
+    assert!(!idx.rows.is_empty());
+    let c = out.join("cache");
+    std::fs::create_dir_all(c.join("maps")).unwrap();
+    write_index(&idx.rows, &c.join("index.arrow")).unwrap();
+    let src = &discover_maps(&out.join("synth").join("maps")).unwrap()[0];
+    let model = read_map(&src.gpkg, &src.location, &src.version).unwrap();
+    let pack = MapPack::build(
+        &model,
+        cfg.points_per_element,
+        cfg.raster_cell_m,
+        "x".into(),
+    );
+    write_pack(&pack, &c.join("maps").join(format!("{}.arrow", src.location))).unwrap();
+    let r = build_cache(&BuildOptions::new(c.join("index.arrow"), &c, cfg.clone())).unwrap();
+    assert_eq!(r.failures, 0);
+    let loader = Loader::open(
+        &c,
+        LoaderOptions {
+            batch_size: 16,
+            shuffle: false,
+            drop_last: false,
+            ..LoaderOptions::default()
+        },
+    )
+    .unwrap();
+    let batches: Vec<Batch> = loader.iter().map(|b| b.unwrap()).collect();
+    (batches, pack.raster)
+}
+
+fn config(stage: Stage, features: &FeatureConfig) -> TrainConfig {
+    let mut c = TrainConfig {
+        features: features.clone(),
+        ..Default::default()
+    };
+    c.model.d_model = 32;
+    c.model.layers = 1;
+    c.model.heads = 4;
+    c.model.dropout = 0.0;
+    c.training.stage = stage;
+    c.training.batch_size = 16;
+    c.training.lr = 1e-3;
+    c.training.epochs = 1000;
+    c.training.checkpoint_every = 0;
+    c
+}
+
+#[test]
+fn il_planner_beats_constant_velocity_on_its_training_log() {
+    let tmp = tempfile::tempdir().unwrap();
+    let features = FeatureConfig::default();
+    let (batches, raster) = cache(tmp.path(), &features);
+    let samples: usize = batches.iter().map(|b| b.size).sum();
+    assert!(samples >= 48, "{samples} samples");
+    let drivable = move |b: &Batch, i: usize, x: f32, y: f32| {
+        let (ax, ay, ah) = (b.anchor[3 * i], b.anchor[3 * i + 1], b.anchor[3 * i + 2]);
+        let (c, s) = (ah.cos(), ah.sin());
+        let (x, y) = (x as f64, y as f64);
+        raster.is_drivable(ax + c * x - s * y, ay + s * x + c * y)
+    };
+    let run = |cfg: &TrainConfig, dir: &Path| {
+        let opts = TrainOptions {
+            out_dir: dir.to_path_buf(),
+            device: select(DeviceChoice::Cpu).unwrap(),
+            drivable: &drivable,
+            resume: false,
+        };
+        let b = batches.clone();
+        train(
+            cfg,
+            &opts,
+            move |_| b.clone().into_iter().map(Ok),
+            Vec::new,
+            &mut |_| {},
+        )
+        .unwrap()
+    };
+    let mut tc = config(Stage::Transition, &features);
+    tc.training.max_steps = 60;
+    let t = run(&tc, &tmp.path().join("transition"));
+    let mut ic = config(Stage::Il, &features);
+    ic.training.max_steps = 120;
+    ic.training.init_from = Some(t.checkpoint.unwrap().display().to_string());
+    let r = run(&ic, &tmp.path().join("il"));
+    let dev = select(DeviceChoice::Cpu).unwrap();
+    let planner =
+        carp_train::checkpoint::load_model(&r.checkpoint.unwrap(), Planner::new(&ic, &dev))
+            .unwrap();
+
+    let d = Dims::from_config(&features);
+    let dt = features.future_step_s as f32;
+    let dims = (d.n, d.h1, d.t);
+    let (mut model_agents, mut cv_agents) = (AgentErrors::new(&[]), AgentErrors::new(&[]));
+    let (mut ade, mut cv_ade, mut n) = (0.0f64, 0.0f64, 0usize);
+    for batch in &batches {
+        let out = plan(&planner, batch, &ic, &dev, &drivable).unwrap();
+        add_agent_errors(&mut model_agents, batch, &out.agents, dims);
+        let cv = constant_velocity_agents(batch, dims, dt);
+        add_agent_errors(&mut cv_agents, batch, &cv, dims);
+        for b in 0..batch.size {
+            let o = (b * d.h1 + d.h1 - 1) * D_A;
+            let (vx, vy) = (batch.ego_history[o + 4], batch.ego_history[o + 5]);
+            let traj = &out.selections[b].trajectory;
+            let (mut e, mut c, mut k) = (0.0f64, 0.0f64, 0usize);
+            for s in 0..out.steps.min(d.t) {
+                if !batch.ego_future_mask[b * d.t + s] {
+                    continue;
+                }
+                let g = &batch.ego_future[(b * d.t + s) * 3..(b * d.t + s) * 3 + 2];
+                let ts = (s + 1) as f32 * dt;
+                e += f64::from((traj[s * 3] - g[0]).hypot(traj[s * 3 + 1] - g[1]));
+                c += f64::from((vx * ts - g[0]).hypot(vy * ts - g[1]));
+                k += 1;
+            }
+            if k > 0 {
+                ade += e / k as f64;
+                cv_ade += c / k as f64;
+                n += 1;
+            }
+        }
+    }
+    assert!(n > 0);
+    let (ade, cv_ade) = (ade / n as f64, cv_ade / n as f64);
+    eprintln!(
+        "{n} samples: planner ADE {ade:.3} m vs constant velocity {cv_ade:.3} m; agents ADE {:.3} \
+         m vs constant velocity {:.3} m ({} agents)",
+        model_agents.ade(),
+        cv_agents.ade(),
+        cv_agents.agents
+    );
+    assert!(
+        ade < cv_ade,
+        "IL planner ADE {ade:.3} m is not below constant velocity {cv_ade:.3} m"
+    );
+    assert!(
+        model_agents.ade() < cv_agents.ade(),
+        "transition model agent ADE {:.3} m is not below constant-velocity agents {:.3} m",
+        model_agents.ade(),
+        cv_agents.ade()
+    );
+}
