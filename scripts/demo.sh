@@ -38,10 +38,10 @@ sed "s/^  stage: .*/  stage: il/" "$OUT/small.yaml" > "$OUT/small-il.yaml"
 "$CARP" train --config "$OUT/small.yaml" --cache "$OUT/cache" --out "$OUT/run-rl" \
   --transition-steps "$STEPS"
 
-echo "== 7. eval: open loop (trained planners) and closed loop (expert, CV, IDM and the RL planner at 1 Hz; CLS-NR)"
+echo "== 7. eval: open loop (trained planners) and closed loop (expert, CV, IDM and the RL planner at 1 Hz; CLS-NR, and the devkit OLS on the same scenarios)"
 "$CARP" eval open-loop --run "$OUT/run-il" --cache "$OUT/cache"
 "$CARP" eval open-loop --run "$OUT/run-rl" --cache "$OUT/cache"
 "$CARP" eval closed-loop --index "$OUT/cache/index.arrow" --maps "$OUT/synth/maps" \
-  --out "$OUT/eval" --max-scenarios 12 --run "$OUT/run-rl" --one-hz
+  --out "$OUT/eval" --max-scenarios 12 --run "$OUT/run-rl" --one-hz --ols
 
 echo "== done. Picture of a sample: $OUT/sample.png"
