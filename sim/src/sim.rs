@@ -26,7 +26,7 @@ pub enum PlannerRate {
 /// Simulation settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimConfig {
-    /// Simulation step, s.
+    /// Nominal simulation step, s (the steps themselves are the log's iteration intervals).
     pub dt: f64,
     /// Window start relative to the tag, s (negative = before).
     pub offset_s: f64,
@@ -86,7 +86,7 @@ impl ScenarioSpec {
 pub struct PlannerInput<'a> {
     /// Iteration index (0-based).
     pub iteration: usize,
-    /// Scenario time, s (iteration × dt).
+    /// Scenario time, s (the iteration's log timestamp minus the window's first).
     pub time_s: f64,
     /// Current simulated ego state.
     pub ego: VehicleState,
@@ -213,12 +213,18 @@ pub fn simulate(
             iterations: frames.len(),
         });
     }
-    let dt = cfg.dt;
     let n = frames.len();
+    // Scenario clock: the iterations' lidar_pc timestamps from the window's first (the
+    // devkit's iteration time points; a synth or real log's steps are not exactly 0.1 s).
+    let t0 = log.frames[frames[0]].timestamp_us;
+    let times: Vec<f64> = frames
+        .iter()
+        .map(|&f| (log.frames[f].timestamp_us - t0) as f64 * 1e-6)
+        .collect();
     let expert: Vec<VehicleState> = frames
         .iter()
-        .enumerate()
-        .map(|(i, &f)| expert_state(log, f, i as f64 * dt))
+        .zip(&times)
+        .map(|(&f, &t)| expert_state(log, f, t))
         .collect();
     let agents: Vec<Vec<AgentBox>> = frames.iter().map(|&f| frame_agents(log, f)).collect();
     let route: &[i64] = log
@@ -230,7 +236,15 @@ pub fn simulate(
         PlannerRate::OneHz => 10,
     };
     let mut ego = Vec::with_capacity(n);
-    ego.push(expert[0]);
+    // Devkit quirk: its initial ego state is built from the log's pose, velocity and
+    // acceleration only (`get_ego_state_for_lidarpc_token_from_db`), so the yaw rate and
+    // steering angle the simulation starts from are 0.
+    ego.push(VehicleState {
+        yaw_rate: 0.0,
+        yaw_accel: 0.0,
+        steer: 0.0,
+        ..expert[0]
+    });
     let mut traj: Option<Trajectory> = None;
     for i in 0..n - 1 {
         let cur = ego[i];
@@ -254,8 +268,12 @@ pub fn simulate(
             .as_ref()
             .map(|t| track(&cur, t, &cfg.lqr, &cfg.params))
             .unwrap_or_default();
+        // The devkit's sampling time: the difference of the two iterations' time points (µs).
+        let dt = (log.frames[frames[i + 1]].timestamp_us - log.frames[frames[i]].timestamp_us)
+            as f64
+            * 1e-6;
         let mut next = step(&cur, cmd, dt, &cfg.params);
-        next.t = (i + 1) as f64 * dt;
+        next.t = times[i + 1];
         ego.push(next);
     }
     // Devkit: the history records iterations 0..N-2 (the state reached at the last iteration is

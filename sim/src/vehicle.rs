@@ -1,9 +1,17 @@
-//! Ego vehicle parameters (Chrysler Pacifica, nuplan-format §1.5) and a kinematic bicycle
-//! model with the rear axle as reference point.
+//! Ego vehicle parameters (Chrysler Pacifica, nuplan-format §1.5) and the devkit's
+//! `KinematicBicycleModel` with the rear axle as reference point.
 //!
-//! Integration holds acceleration and steering angle constant over a step and moves along the
-//! exact arc of constant curvature `tan(δ)/L`, so a constant steering angle traces a true circle
-//! (the devkit uses forward Euler; at 0.1 s the two differ by millimetres).
+//! [`step`] reproduces the devkit's `propagate_state` as it is, quirks included:
+//! - the commanded acceleration and steering angle pass first-order lags (time constants
+//!   0.2 s and 0.05 s, discretised as `dt / (dt + τ)`), the steering target being
+//!   `δ + dt·δ̇_cmd`;
+//! - forward Euler on the *old* state: position from the old speed and heading, and the yaw
+//!   rate from the old steering angle (the lagged steering only takes effect next step);
+//! - the speed is not clamped at zero (a braking ego can roll backwards) and there are no
+//!   acceleration or steering-rate limits, only the steering-angle clip at ±π/3;
+//! - the stored yaw rate is recomputed from the new speed and steering angle, the yaw
+//!   acceleration as its difference to the previous state's yaw rate over `dt`;
+//! - heading wrapped to [−π, π) (`principal_value`).
 
 use crate::geometry::OrientedBox;
 
@@ -22,16 +30,15 @@ pub struct VehicleParams {
     pub rear_axle_to_center: f64,
     /// Largest steering angle magnitude, rad (devkit: π/3).
     pub max_steering_angle: f64,
-    /// Largest steering rate magnitude, rad/s.
-    pub max_steering_rate: f64,
-    /// Largest forward acceleration, m/s².
-    pub max_accel: f64,
-    /// Largest deceleration magnitude, m/s².
-    pub max_decel: f64,
+    /// Time constant of the acceleration's first-order lag, s (devkit: 0.2).
+    pub accel_time_constant: f64,
+    /// Time constant of the steering angle's first-order lag, s (devkit: 0.05).
+    pub steering_time_constant: f64,
 }
 
 impl VehicleParams {
-    /// The nuPlan ego (Chrysler Pacifica) with moderate actuator limits.
+    /// The nuPlan ego (Chrysler Pacifica, the devkit's `get_pacifica_parameters`) with the
+    /// devkit `KinematicBicycleModel`'s default lags.
     pub const PACIFICA: VehicleParams = VehicleParams {
         width: 2.297,
         front_length: 4.049,
@@ -39,9 +46,8 @@ impl VehicleParams {
         wheel_base: 3.089,
         rear_axle_to_center: 1.461,
         max_steering_angle: std::f64::consts::FRAC_PI_3,
-        max_steering_rate: 1.0,
-        max_accel: 3.0,
-        max_decel: 6.0,
+        accel_time_constant: 0.2,
+        steering_time_constant: 0.05,
     };
 
     /// Full box length.
@@ -67,7 +73,7 @@ pub struct VehicleState {
     pub y: f64,
     /// Heading, rad.
     pub heading: f64,
-    /// Longitudinal speed at the rear axle (≥ 0).
+    /// Longitudinal speed at the rear axle (negative when the devkit model rolls back).
     pub v: f64,
     /// Longitudinal acceleration applied over the last step.
     pub accel: f64,
@@ -116,55 +122,42 @@ impl VehicleState {
     }
 }
 
-/// One control input: acceleration and steering-angle command held over a step.
+/// One control input, the devkit tracker's ideal dynamic state: acceleration and steering
+/// rate, held over a step.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Command {
-    /// Longitudinal acceleration, m/s².
+    /// Longitudinal rear-axle acceleration, m/s².
     pub accel: f64,
-    /// Target steering angle, rad (rate-limited by the model).
-    pub steer: f64,
+    /// Steering-angle rate, rad/s.
+    pub steer_rate: f64,
 }
 
-/// Propagates `s` by `dt` seconds under `cmd`, applying the limits in `p`.
-///
-/// The speed never goes negative: braking through zero stops the vehicle within the step.
+/// Angle wrapped to [−π, π), the devkit's `principal_value`.
+pub fn principal_value(a: f64) -> f64 {
+    let pi = std::f64::consts::PI;
+    (a + pi).rem_euclid(std::f64::consts::TAU) - pi
+}
+
+/// Propagates `s` by `dt` seconds under `cmd` as the devkit's `KinematicBicycleModel` does
+/// (see the module comment for its quirks, which are reproduced on purpose).
 pub fn step(s: &VehicleState, cmd: Command, dt: f64, p: &VehicleParams) -> VehicleState {
-    let accel = cmd.accel.clamp(-p.max_decel, p.max_accel);
-    let dmax = p.max_steering_rate * dt;
-    let steer = (s.steer + (cmd.steer - s.steer).clamp(-dmax, dmax))
-        .clamp(-p.max_steering_angle, p.max_steering_angle);
-    let v1_raw = s.v + accel * dt;
-    let (dist, v1, applied) = if v1_raw >= 0.0 {
-        (s.v * dt + 0.5 * accel * dt * dt, v1_raw, accel)
-    } else {
-        // Stops inside the step; report the acceleration that brings v to 0 over dt.
-        let d = if accel < 0.0 {
-            s.v * s.v / (2.0 * -accel)
-        } else {
-            0.0
-        };
-        (d, 0.0, -s.v / dt)
-    };
-    let kappa = steer.tan() / p.wheel_base;
-    let dh = kappa * dist;
-    let (dx, dy) = if dh.abs() < 1e-9 {
-        let hm = s.heading + 0.5 * dh;
-        (dist * hm.cos(), dist * hm.sin())
-    } else {
-        let r = 1.0 / kappa;
-        (
-            r * ((s.heading + dh).sin() - s.heading.sin()),
-            -r * ((s.heading + dh).cos() - s.heading.cos()),
-        )
-    };
-    let yaw_rate = dh / dt;
+    // `_update_commands`: first-order lags on acceleration and steering angle.
+    let accel = dt / (dt + p.accel_time_constant) * (cmd.accel - s.accel) + s.accel;
+    let ideal_steer = dt * cmd.steer_rate + s.steer;
+    let lagged_steer = dt / (dt + p.steering_time_constant) * (ideal_steer - s.steer) + s.steer;
+    let steer_rate = (lagged_steer - s.steer) / dt;
+    // `get_state_dot` on the propagating state, which still holds the old steering angle.
+    let yaw_dot = s.v * s.steer.tan() / p.wheel_base;
+    let v = s.v + accel * dt;
+    let steer = (s.steer + steer_rate * dt).clamp(-p.max_steering_angle, p.max_steering_angle);
+    let yaw_rate = v * steer.tan() / p.wheel_base;
     VehicleState {
         t: s.t + dt,
-        x: s.x + dx,
-        y: s.y + dy,
-        heading: crate::geometry::wrap_angle(s.heading + dh),
-        v: v1,
-        accel: applied,
+        x: s.x + s.v * s.heading.cos() * dt,
+        y: s.y + s.v * s.heading.sin() * dt,
+        heading: principal_value(s.heading + yaw_dot * dt),
+        v,
+        accel,
         steer,
         yaw_rate,
         yaw_accel: (yaw_rate - s.yaw_rate) / dt,

@@ -2,7 +2,7 @@
 #![allow(clippy::needless_range_loop)] // dense matrix algebra in the reference solver
 
 use carp_ingest::map::Polygon;
-use carp_sim::controller::{LqrConfig, lqr_gain_1, lqr_gain_3, track};
+use carp_sim::controller::{LqrConfig, track, velocity_curvature_profiles};
 use carp_sim::geometry::{
     OrientedBox, point_in_polygon, point_polygon_distance, project_onto_polyline,
 };
@@ -79,156 +79,160 @@ fn projection_onto_l_shaped_polyline() {
 }
 
 #[test]
-fn bicycle_constant_steer_is_a_circle() {
+fn bicycle_step_is_the_devkits_forward_euler_with_lags() {
     let p = VehicleParams::PACIFICA;
-    let delta: f64 = 0.2;
-    let v = 5.0;
-    let r = p.wheel_base / delta.tan(); // 15.238 m
-    let mut s = VehicleState {
-        v,
-        steer: delta,
+    let s0 = VehicleState {
+        x: 1.0,
+        y: 2.0,
+        heading: 0.3,
+        v: 5.0,
+        accel: 0.5,
+        steer: 0.1,
+        yaw_rate: 0.2,
         ..Default::default()
     };
-    for _ in 0..100 {
+    let dt = 0.1;
+    let s = step(
+        &s0,
+        Command {
+            accel: 2.0,
+            steer_rate: 0.4,
+        },
+        dt,
+        &p,
+    );
+    // Lags: a = a0 + dt/(dt+0.2)·(a_cmd − a0); δ = δ0 + dt/(dt+0.05)·(dt·rate).
+    let a = 0.5 + (1.0 / 3.0) * 1.5;
+    let d = 0.1 + (2.0 / 3.0) * 0.04;
+    assert!((s.accel - a).abs() < 1e-12, "{}", s.accel);
+    assert!((s.steer - d).abs() < 1e-12, "{}", s.steer);
+    // Position and heading from the old speed, heading and steering angle.
+    assert!((s.x - (1.0 + 5.0 * 0.3f64.cos() * dt)).abs() < 1e-12);
+    assert!((s.y - (2.0 + 5.0 * 0.3f64.sin() * dt)).abs() < 1e-12);
+    assert!((s.heading - (0.3 + 5.0 * 0.1f64.tan() / p.wheel_base * dt)).abs() < 1e-12);
+    // Speed from the lagged acceleration; yaw rate from the new speed and steering angle.
+    let v = 5.0 + a * dt;
+    assert!((s.v - v).abs() < 1e-12);
+    let w = v * d.tan() / p.wheel_base;
+    assert!((s.yaw_rate - w).abs() < 1e-12);
+    assert!((s.yaw_accel - (w - 0.2) / dt).abs() < 1e-9);
+}
+
+#[test]
+fn bicycle_rolls_back_as_the_devkit_does() {
+    // The devkit model does not clamp the speed at zero.
+    let p = VehicleParams::PACIFICA;
+    let mut s = VehicleState {
+        v: 0.2,
+        ..Default::default()
+    };
+    for _ in 0..20 {
+        s = step(
+            &s,
+            Command {
+                accel: -1.0,
+                steer_rate: 0.0,
+            },
+            0.1,
+            &p,
+        );
+    }
+    assert!(s.v < 0.0, "{}", s.v);
+}
+
+#[test]
+fn steering_angle_is_clipped() {
+    let p = VehicleParams::PACIFICA;
+    let mut s = VehicleState::default();
+    for _ in 0..50 {
         s = step(
             &s,
             Command {
                 accel: 0.0,
-                steer: delta,
+                steer_rate: 5.0,
             },
             0.1,
             &p,
         );
     }
-    let th = v * 10.0 / r;
     assert!(
-        (s.x - r * th.sin()).abs() < 1e-9,
-        "{} vs {}",
-        s.x,
-        r * th.sin()
+        (s.steer - p.max_steering_angle).abs() < 1e-12,
+        "{}",
+        s.steer
     );
-    assert!((s.y - r * (1.0 - th.cos())).abs() < 1e-9);
-    assert!((s.yaw_rate - v / r).abs() < 1e-9);
 }
 
 #[test]
-fn bicycle_brakes_to_a_stop_without_reversing() {
+fn velocity_fit_recovers_constant_speed_and_circle_curvature() {
+    // Poses every 0.1 s on a circle of radius 20 m at 6 m/s.
+    let (r, v, dt) = (20.0, 6.0, 0.1);
+    let poses: Vec<[f64; 3]> = (0..=80)
+        .map(|k| {
+            let th = v * k as f64 * dt / r;
+            [r * th.sin(), r - r * th.cos(), th]
+        })
+        .collect();
+    let (vel, curv) = velocity_curvature_profiles(&poses, dt, 1e-4, 1e-2).unwrap();
+    assert_eq!(vel.len(), 80);
+    assert_eq!(curv.len(), 80);
+    // Chord length over dt is the speed the fit sees: 2r·sin(Δθ/2)/dt.
+    let chord = 2.0 * r * (v * dt / r / 2.0).sin() / dt;
+    for (k, x) in vel.iter().enumerate() {
+        assert!((x - chord).abs() < 1e-3, "v[{k}] = {x}");
+    }
+    for (k, c) in curv.iter().enumerate() {
+        assert!(
+            (c - (v * dt / r) / (chord * dt)).abs() < 1e-3,
+            "kappa[{k}] = {c}"
+        );
+    }
+}
+
+#[test]
+fn tracker_longitudinal_is_the_one_step_lqr() {
+    // Straight reference at 10 m/s, ego on it at 8 m/s: a = q·B·(v_ref − v)/(q·B² + r), B = 1 s.
     let p = VehicleParams::PACIFICA;
-    let mut s = VehicleState {
-        v: 2.0,
+    let cfg = LqrConfig::default();
+    let traj = Trajectory::new(
+        (0..=16)
+            .map(|k| {
+                let t = k as f64 * 0.5;
+                TrajectoryPoint {
+                    t,
+                    x: 10.0 * t,
+                    y: 0.0,
+                    heading: 0.0,
+                    v: 10.0,
+                }
+            })
+            .collect(),
+    );
+    let s = VehicleState {
+        v: 8.0,
         ..Default::default()
     };
-    for _ in 0..10 {
-        s = step(
-            &s,
-            Command {
-                accel: -4.0,
-                steer: 0.0,
-            },
-            0.1,
-            &p,
-        );
-    }
-    // Stops after 0.5 s having covered v²/(2a) = 0.5 m.
-    assert!((s.x - 0.5).abs() < 1e-12, "{}", s.x);
-    assert_eq!(s.v, 0.0);
-}
-
-#[test]
-fn steering_rate_is_limited() {
-    let p = VehicleParams::PACIFICA;
-    let s = step(
-        &VehicleState::default(),
-        Command {
-            accel: 0.0,
-            steer: 0.5,
+    let c = track(&s, &traj, &cfg, &p);
+    assert!((c.accel - 10.0 * 2.0 / 11.0).abs() < 1e-6, "{}", c.accel);
+    assert!(c.steer_rate.abs() < 1e-9, "{}", c.steer_rate);
+    // 0.5 m left of the path: steer right.
+    let s = VehicleState { y: 0.5, ..s };
+    assert!(track(&s, &traj, &cfg, &p).steer_rate < 0.0);
+    // Stopped ego and stopped reference: the P controller, zero steering rate.
+    let still = Trajectory::new(vec![
+        TrajectoryPoint::default(),
+        TrajectoryPoint {
+            t: 8.0,
+            ..Default::default()
         },
-        0.1,
-        &p,
-    );
-    assert!((s.steer - p.max_steering_rate * 0.1).abs() < 1e-12);
-}
-
-#[test]
-fn scalar_riccati_one_step() {
-    // K = bq/(r + b²q) = 0.1·10/(1 + 0.01·10) = 1/1.1.
-    assert!((lqr_gain_1(1, 0.1, 10.0, 1.0) - 1.0 / 1.1).abs() < 1e-12);
-}
-
-/// Solves a small dense system by Gaussian elimination (test-only second method).
-fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
-    let n = b.len();
-    for c in 0..n {
-        let p = (c..n)
-            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
-            .unwrap();
-        a.swap(c, p);
-        b.swap(c, p);
-        for r in c + 1..n {
-            let f = a[r][c] / a[c][c];
-            for k in c..n {
-                a[r][k] -= f * a[c][k];
-            }
-            b[r] -= f * b[c];
-        }
-    }
-    let mut x = vec![0.0; n];
-    for r in (0..n).rev() {
-        x[r] = (b[r] - (r + 1..n).map(|k| a[r][k] * x[k]).sum::<f64>()) / a[r][r];
-    }
-    x
-}
-
-#[test]
-fn riccati_gain_matches_batch_least_squares() {
-    // Lateral model at v = 8 m/s, dt = 0.1, L = 3.089; horizon 10.
-    let (v, dt, l, n) = (8.0, 0.1, 3.089, 10usize);
-    let a = [[1.0, v * dt, 0.0], [0.0, 1.0, v * dt / l], [0.0, 0.0, 1.0]];
-    let b = [0.0, 0.0, dt];
-    let q = [1.0, 10.0, 0.5];
-    let r = 1.0;
-    let k = lqr_gain_3(&vec![a; n], b, q, r);
-    // Batch: x_k = A^k x0 + Σ_{j<k} A^{k−1−j} B u_j; minimise Σ_{k=1..N} x_kᵀQx_k + r Σ u_j².
-    let mv = |m: &[[f64; 3]; 3], x: [f64; 3]| -> [f64; 3] {
-        std::array::from_fn(|i| (0..3).map(|j| m[i][j] * x[j]).sum())
+    ]);
+    let s = VehicleState {
+        v: 0.1,
+        y: 0.5,
+        ..Default::default()
     };
-    let x0 = [0.7, -0.2, 0.05];
-    // Free response and input responses.
-    let mut free = vec![x0];
-    for _ in 0..n {
-        let last = *free.last().unwrap();
-        free.push(mv(&a, last));
-    }
-    // g[k][j] = response of x_k to a unit u_j.
-    let mut g = vec![vec![[0.0; 3]; n]; n + 1];
-    for j in 0..n {
-        let mut x = b;
-        for kk in j + 1..=n {
-            g[kk][j] = x;
-            x = mv(&a, x);
-        }
-    }
-    let mut h = vec![vec![0.0; n]; n];
-    let mut f = vec![0.0; n];
-    for i in 0..n {
-        h[i][i] += r;
-        for kk in 1..=n {
-            for d in 0..3 {
-                f[i] -= q[d] * g[kk][i][d] * free[kk][d];
-                for j in 0..n {
-                    h[i][j] += q[d] * g[kk][i][d] * g[kk][j][d];
-                }
-            }
-        }
-    }
-    let u = solve(h, f);
-    let u0_riccati = -(k[0] * x0[0] + k[1] * x0[1] + k[2] * x0[2]);
-    assert!(
-        (u[0] - u0_riccati).abs() < 1e-9,
-        "{} vs {}",
-        u[0],
-        u0_riccati
-    );
+    let c = track(&s, &still, &cfg, &p);
+    assert!((c.accel + 0.5 * 0.1).abs() < 1e-9, "{}", c.accel);
+    assert_eq!(c.steer_rate, 0.0);
 }
 
 /// Reference: 30 m straight east then a left arc of radius 40, at 8 m/s, sampled at 0.1 s.

@@ -408,6 +408,9 @@ fn sim_gaps(planner: &str) -> Vec<(String, f64, f64, f64)> {
 
 fn check_sim(planner: &str) {
     let gaps = sim_gaps(planner);
+    for (n, g, ds, cs) in &gaps {
+        eprintln!("{planner} {n}: max gap {g:.1e} m, devkit {ds:.4} carp {cs:.4}");
+    }
     let bad: Vec<String> = gaps
         .iter()
         .filter(|(_, g, ds, cs)| *g > 0.05 || (ds - cs).abs() > 0.01)
@@ -423,7 +426,6 @@ fn check_sim(planner: &str) {
 }
 
 #[test]
-#[ignore = "simulation parity (issue 10 item 5/6): carp's tracker/bicycle/IDM are not yet the devkit's"]
 fn simulated_expert_matches_the_devkit() {
     check_sim("expert");
 }
@@ -435,7 +437,6 @@ fn simulated_idm_matches_the_devkit() {
 }
 
 #[test]
-#[ignore = "simulation parity (issue 10 item 5): carp's tracker/bicycle are not yet the devkit's"]
 fn simulated_constant_velocity_matches_the_devkit() {
     check_sim("cv");
 }
