@@ -6,6 +6,7 @@
 pub mod controller;
 pub mod error;
 pub mod geometry;
+pub mod idm_planner;
 pub mod map_query;
 pub mod metrics;
 pub mod planners;

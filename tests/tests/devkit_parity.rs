@@ -293,16 +293,16 @@ fn carp_metrics_on_carp_rollouts_match_the_devkit() {
     );
 }
 
-type Planner = fn(&carp_sim::PlannerInput<'_>) -> carp_sim::Trajectory;
-
-fn idm_default(i: &carp_sim::PlannerInput<'_>) -> carp_sim::Trajectory {
-    carp_sim::planners::idm(i, &carp_sim::planners::IdmConfig::default())
-}
+/// A fresh planner for one scenario (the IDM planner keeps its path between iterations).
+type Planner = fn() -> Box<dyn FnMut(&carp_sim::PlannerInput<'_>) -> carp_sim::Trajectory>;
 
 const PLANNERS: [(&str, Planner); 3] = [
-    ("expert", carp_sim::planners::log_replay),
-    ("idm", idm_default),
-    ("cv", carp_sim::planners::constant_velocity),
+    ("expert", || Box::new(carp_sim::planners::log_replay)),
+    ("idm", || {
+        let mut p = carp_sim::planners::IdmPlanner::new(carp_sim::planners::IdmConfig::default());
+        Box::new(move |i| p.plan(i))
+    }),
+    ("cv", || Box::new(carp_sim::planners::constant_velocity)),
 ];
 
 /// carp's simulation of one fixture scenario with one planner.
@@ -316,8 +316,8 @@ fn carp_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_sim::Scena
         .unwrap();
     let spec = ScenarioSpec::at_frame(c.log, frame, sc["scenario_type"].as_str().unwrap());
     let q = MapQuery::new(c.map);
-    let mut planner = p;
-    carp_sim::simulate(c.log, &q, &spec, &mut planner, &SimConfig::default()).unwrap()
+    let mut planner = p();
+    carp_sim::simulate(c.log, &q, &spec, &mut *planner, &SimConfig::default()).unwrap()
 }
 
 /// Writes carp's rollouts of the fixture scenarios in the harness's input format to
@@ -431,7 +431,6 @@ fn simulated_expert_matches_the_devkit() {
 }
 
 #[test]
-#[ignore = "simulation parity (issue 10 item 5/6): carp's tracker/bicycle/IDM are not yet the devkit's"]
 fn simulated_idm_matches_the_devkit() {
     check_sim("idm");
 }

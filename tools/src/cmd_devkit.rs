@@ -193,12 +193,14 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
                         &cfg,
                     )?,
                     _ => {
-                        let c = carp_sim::planners::IdmConfig::default();
+                        let mut p = carp_sim::planners::IdmPlanner::new(
+                            carp_sim::planners::IdmConfig::default(),
+                        );
                         simulate(
                             log,
                             &q,
                             &spec,
-                            &mut |i: &carp_sim::PlannerInput<'_>| carp_sim::planners::idm(i, &c),
+                            &mut |i: &carp_sim::PlannerInput<'_>| p.plan(i),
                             &cfg,
                         )?
                     }

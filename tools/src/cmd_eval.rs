@@ -6,7 +6,7 @@ use carp_ingest::index::{IndexRow, read_index};
 use carp_ingest::log::LogData;
 use carp_ingest::map::{MapModel, read_map, resolve_map};
 use carp_sim::map_query::MapQuery;
-use carp_sim::planners::{IdmConfig, constant_velocity, idm, log_replay};
+use carp_sim::planners::{IdmConfig, IdmPlanner, constant_velocity, log_replay};
 use carp_sim::report::{summary, write_csv};
 use carp_sim::{PlannerRate, ScenarioResult, ScenarioSpec, SimConfig, SimJob, simulate_many};
 use clap::{Args, Subcommand};
@@ -216,8 +216,8 @@ impl Scenarios {
             "idm" => {
                 let idm_cfg = IdmConfig::default();
                 simulate_many(&jobs, cfg, move || {
-                    let c = idm_cfg;
-                    move |i: &carp_sim::PlannerInput<'_>| idm(i, &c)
+                    let mut p = IdmPlanner::new(idm_cfg);
+                    move |i: &carp_sim::PlannerInput<'_>| p.plan(i)
                 })
             }
             "model" => {

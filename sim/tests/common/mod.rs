@@ -74,7 +74,8 @@ pub fn turn_map() -> MapModel {
             [TURN_R * a.cos(), TURN_R + TURN_R * a.sin()]
         })
         .collect();
-    let l3 = vec![[TURN_R, TURN_R], [TURN_R, TURN_R + 300.0]];
+    // Densely sampled as real baselines are (the devkit's IDM path drops the last point).
+    let l3: Vec<Point2> = (0..=300).map(|k| [TURN_R, TURN_R + k as f64]).collect();
     let mut m = MapModel {
         lanes: vec![
             Lane {

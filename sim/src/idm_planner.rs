@@ -1,0 +1,571 @@
+//! The devkit's `IDMPlanner` (nuplan `simulation/planner/idm_planner.py` and
+//! `abstract_idm_planner.py`, parameters from `idm_planner.yaml`), reimplemented.
+//!
+//! - On its first call it plans a lane path once: the starting edge is the first lane or
+//!   connector of the first two route roadblocks whose polygon contains the ego centre (else
+//!   the one nearest the ego footprint), then a breadth-first search over the route's
+//!   interior edges toward the last route roadblock, one roadblock per depth (the longest
+//!   branch when none reaches it). The target speed is the first edge's speed limit (10 m/s
+//!   when it has none), raised to the ego's speed when that is higher.
+//! - Every call: the ego centre is projected onto the path; 16 samples 0.5 s apart are
+//!   propagated by forward-Euler IDM against the nearest object (ego-footprint distance) that
+//!   intersects the ego's path ahead (`target speed · 8 s`, buffered by half the ego width,
+//!   square caps, plus the footprint) among the agents within 40 m and the red-light lane
+//!   connectors of the route; with nothing there, the path's end is a stopped leader.
+//!
+//! Devkit quirks reproduced: the path drops the last baseline point and the first of any two
+//! coincident points (`create_path_from_se2` zips n states with n−1 flags) while the
+//! projection line keeps them; after the first sample the leader is searched from the
+//! *projected* ego state on the path (its footprint centred on the path), not the real one;
+//! the objects do not move during the 8 s; the desired gap `s*` is not clamped at zero;
+//! the gap is floored at the minimum gap and the acceleration clipped to [−decel, accel]; the trajectory holds centre poses on the path
+//! (converted to the rear axle) at `now + k · 0.5 s`.
+
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+
+use carp_ingest::log::Category;
+use carp_ingest::map::{MapModel, Point2, TrafficLightStatus};
+
+use crate::geometry::{OrientedBox, point_in_polygon, point_segment_distance, segments_intersect};
+use crate::map_query::LaneRef;
+use crate::sim::PlannerInput;
+use crate::trajectory::{Trajectory, TrajectoryPoint};
+use crate::vehicle::principal_value;
+
+/// IDM planner parameters (the devkit's `idm_planner.yaml`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IdmConfig {
+    /// Desired speed when the first lane has no limit, m/s (`target_velocity`).
+    pub target_speed: f64,
+    /// Minimum gap to the leader, m (`min_gap_to_lead_agent`).
+    pub min_gap: f64,
+    /// Desired time headway, s (`headway_time`).
+    pub headway: f64,
+    /// Maximum acceleration, m/s² (`accel_max`).
+    pub accel_max: f64,
+    /// Comfortable deceleration, m/s² (`decel_max`).
+    pub decel_max: f64,
+    /// Trajectory samples (`planned_trajectory_samples`).
+    pub samples: usize,
+    /// Time between samples, s (`planned_trajectory_sample_interval`).
+    pub sample_interval: f64,
+    /// Radius around the ego centre of the objects considered, m (`occupancy_map_radius`).
+    pub occupancy_radius: f64,
+}
+
+impl Default for IdmConfig {
+    fn default() -> Self {
+        IdmConfig {
+            target_speed: 10.0,
+            min_gap: 1.0,
+            headway: 1.5,
+            accel_max: 1.0,
+            decel_max: 3.0,
+            samples: 16,
+            sample_interval: 0.5,
+            occupancy_radius: 40.0,
+        }
+    }
+}
+
+/// The lane path planned on the first call.
+#[derive(Debug, Clone)]
+struct EgoPath {
+    /// Path states `(progress, x, y, heading)` after the devkit's filtering.
+    states: Vec<[f64; 4]>,
+    /// Unwrapped headings of `states` (the devkit's `AngularInterpolator`).
+    unwrapped: Vec<f64>,
+    /// All baseline points, for projecting the ego centre.
+    line: Vec<Point2>,
+    /// Candidate edges (interior edges of the route blocks).
+    candidates: BTreeSet<LaneRef>,
+}
+
+impl EgoPath {
+    fn start(&self) -> f64 {
+        self.states[0][0]
+    }
+
+    fn end(&self) -> f64 {
+        self.states[self.states.len() - 1][0]
+    }
+
+    /// `(x, y, heading)` at `progress` (inside the path), linear in x, y and unwrapped heading.
+    fn at(&self, progress: f64) -> [f64; 3] {
+        let st = &self.states;
+        let i = st
+            .partition_point(|s| s[0] < progress)
+            .clamp(1, st.len() - 1);
+        let (a, b) = (&st[i - 1], &st[i]);
+        let w = if b[0] > a[0] {
+            (progress - a[0]) / (b[0] - a[0])
+        } else {
+            0.0
+        };
+        let h = self.unwrapped[i - 1] + w * (self.unwrapped[i] - self.unwrapped[i - 1]);
+        [
+            a[1] + w * (b[1] - a[1]),
+            a[2] + w * (b[2] - a[2]),
+            principal_value(h),
+        ]
+    }
+
+    fn clamp(&self, p: f64) -> f64 {
+        self.start().max(p.min(self.end()))
+    }
+
+    /// The devkit's `trim_path(path, start, end)` as points.
+    fn trim(&self, start: f64, end: f64) -> Vec<Point2> {
+        let st = &self.states;
+        let xy = |s: &[f64; 4]| [s[1], s[2]];
+        let Some(front) = st.iter().position(|s| s[0] > start) else {
+            return st[st.len() - 2..].iter().map(xy).collect();
+        };
+        let Some(tail) = st.iter().rposition(|s| s[0] < end) else {
+            return st[..2].iter().map(xy).collect();
+        };
+        let a = self.at(start);
+        let b = self.at(end);
+        let mut out = vec![[a[0], a[1]]];
+        if front <= tail {
+            out.extend(st[front..=tail].iter().map(xy));
+        }
+        out.push([b[0], b[1]]);
+        out
+    }
+}
+
+/// Arc length of the point of `line` nearest `p` (shapely's `project`: the first nearest).
+fn project(line: &[Point2], p: Point2) -> f64 {
+    let mut best = (f64::INFINITY, 0.0);
+    let mut acc = 0.0;
+    for w in line.windows(2) {
+        let (dx, dy) = (w[1][0] - w[0][0], w[1][1] - w[0][1]);
+        let l2 = dx * dx + dy * dy;
+        let l = l2.sqrt();
+        let t = if l2 > 0.0 {
+            (((p[0] - w[0][0]) * dx + (p[1] - w[0][1]) * dy) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let d = (p[0] - w[0][0] - t * dx).hypot(p[1] - w[0][1] - t * dy);
+        if d < best.0 {
+            best = (d, acc + t * l);
+        }
+        acc += l;
+    }
+    best.1
+}
+
+/// True iff the two simple polygons (vertex rings, open or closed) overlap or touch.
+fn polygons_intersect(a: &[Point2], b: &[Point2]) -> bool {
+    let seg = |r: &[Point2], i: usize| (r[i], r[(i + 1) % r.len()]);
+    for i in 0..a.len() {
+        let (a0, a1) = seg(a, i);
+        for j in 0..b.len() {
+            let (b0, b1) = seg(b, j);
+            if segments_intersect(a0, a1, b0, b1) {
+                return true;
+            }
+        }
+    }
+    let inside = |p: Point2, r: &[Point2]| {
+        let poly = carp_ingest::map::Polygon {
+            exterior: r.to_vec(),
+            holes: Vec::new(),
+        };
+        point_in_polygon(p, &poly)
+    };
+    (!a.is_empty() && inside(a[0], b)) || (!b.is_empty() && inside(b[0], a))
+}
+
+/// Distance between two simple polygons: 0 when they intersect, else the least
+/// vertex-to-edge distance (shapely's `nearest_points` distance).
+fn polygon_distance(a: &[Point2], b: &[Point2]) -> f64 {
+    if polygons_intersect(a, b) {
+        return 0.0;
+    }
+    let one_way = |p: &[Point2], q: &[Point2]| {
+        p.iter()
+            .flat_map(|v| {
+                (0..q.len()).map(move |j| point_segment_distance(*v, q[j], q[(j + 1) % q.len()]))
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    one_way(a, b).min(one_way(b, a))
+}
+
+/// Distance from a point to a polygon ring (0 inside).
+fn point_ring_distance(p: Point2, r: &[Point2]) -> f64 {
+    if polygons_intersect(&[p], r) {
+        return 0.0;
+    }
+    (0..r.len())
+        .map(|j| point_segment_distance(p, r[j], r[(j + 1) % r.len()]))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The ego's expanded path: the trimmed path buffered by `half` (round joins, square caps)
+/// as rectangles per segment and discs at the inner vertices, plus the ego footprint.
+struct Corridor {
+    rects: Vec<[Point2; 4]>,
+    discs: Vec<Point2>,
+    half: f64,
+    footprint: [Point2; 4],
+}
+
+impl Corridor {
+    fn new(line: &[Point2], half: f64, footprint: [Point2; 4]) -> Self {
+        let segs: Vec<(Point2, Point2)> = line
+            .windows(2)
+            .filter(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]) > 1e-9)
+            .map(|w| (w[0], w[1]))
+            .collect();
+        let n = segs.len();
+        let rects = segs
+            .iter()
+            .enumerate()
+            .map(|(i, &(a, b))| {
+                let l = (b[0] - a[0]).hypot(b[1] - a[1]);
+                let (ux, uy) = ((b[0] - a[0]) / l, (b[1] - a[1]) / l);
+                // Square caps extend the first and last segments by `half`.
+                let ea = if i == 0 { half } else { 0.0 };
+                let eb = if i + 1 == n { half } else { 0.0 };
+                let a2 = [a[0] - ux * ea, a[1] - uy * ea];
+                let b2 = [b[0] + ux * eb, b[1] + uy * eb];
+                let (nx, ny) = (-uy * half, ux * half);
+                [
+                    [a2[0] + nx, a2[1] + ny],
+                    [b2[0] + nx, b2[1] + ny],
+                    [b2[0] - nx, b2[1] - ny],
+                    [a2[0] - nx, a2[1] - ny],
+                ]
+            })
+            .collect();
+        let discs = segs.iter().skip(1).map(|s| s.0).collect();
+        Corridor {
+            rects,
+            discs,
+            half,
+            footprint,
+        }
+    }
+
+    fn intersects(&self, poly: &[Point2]) -> bool {
+        polygons_intersect(&self.footprint, poly)
+            || self.rects.iter().any(|r| polygons_intersect(r, poly))
+            || self
+                .discs
+                .iter()
+                .any(|c| point_ring_distance(*c, poly) <= self.half)
+    }
+}
+
+fn ring(b: &OrientedBox) -> [Point2; 4] {
+    b.corners()
+}
+
+/// Interior edges of a route roadblock or roadblock connector id.
+fn interior_edges(map: &MapModel, id: i64) -> Option<Vec<LaneRef>> {
+    if let Some(&i) = map.roadblock_by_fid.get(&id) {
+        return Some(
+            map.roadblocks[i]
+                .lane_fids
+                .iter()
+                .map(|f| LaneRef::Lane(*f))
+                .collect(),
+        );
+    }
+    map.roadblock_connector_by_fid.get(&id).map(|&i| {
+        map.roadblock_connectors[i]
+            .connector_fids
+            .iter()
+            .map(|f| LaneRef::Connector(*f))
+            .collect()
+    })
+}
+
+/// Why the planner could not plan (the devkit raises an assertion in these cases).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IdmFailure {
+    /// The route has fewer than two roadblocks (devkit: `_route_roadblocks should have at
+    /// least 2 elements`).
+    ShortRoute,
+    /// No route block was found in the map, or no starting edge.
+    NoStart,
+    /// The planned path has fewer than two points.
+    ShortPath,
+}
+
+/// The devkit's `IDMPlanner`: plans its path on the first call, then IDM along it.
+#[derive(Debug, Clone)]
+pub struct IdmPlanner {
+    cfg: IdmConfig,
+    path: Option<EgoPath>,
+    target_speed: f64,
+    failure: Option<IdmFailure>,
+}
+
+impl IdmPlanner {
+    /// A planner that has not planned its path yet.
+    pub fn new(cfg: IdmConfig) -> Self {
+        IdmPlanner {
+            cfg,
+            path: None,
+            target_speed: cfg.target_speed,
+            failure: None,
+        }
+    }
+
+    /// Why the first call could not plan a path, if it could not (the devkit fails the run;
+    /// carp then falls back to constant velocity so the simulation still completes).
+    pub fn failure(&self) -> Option<IdmFailure> {
+        self.failure
+    }
+
+    fn init(&mut self, input: &PlannerInput<'_>) -> Result<EgoPath, IdmFailure> {
+        let map = input.map.map;
+        let q = input.map;
+        let blocks: Vec<(i64, Vec<LaneRef>)> = input
+            .route_roadblocks
+            .iter()
+            .filter_map(|&id| interior_edges(map, id).map(|e| (id, e)))
+            .collect();
+        if input.route_roadblocks.len() < 2 {
+            return Err(IdmFailure::ShortRoute);
+        }
+        if blocks.len() < 2 {
+            return Err(IdmFailure::NoStart);
+        }
+        let candidates: BTreeSet<LaneRef> =
+            blocks.iter().flat_map(|b| b.1.iter().copied()).collect();
+        let p = input.params;
+        let center = input.ego.center(&p);
+        let footprint = ring(&input.ego.footprint(&p));
+        // Starting edge.
+        let mut start = None;
+        let mut closest = f64::INFINITY;
+        for &e in blocks[0].1.iter().chain(&blocks[1].1) {
+            let Some(poly) = q.polygon(e) else { continue };
+            if point_in_polygon(center, poly) {
+                start = Some(e);
+                break;
+            }
+            let d = polygon_distance(&poly.exterior, &footprint);
+            if d < closest {
+                start = Some(e);
+                closest = d;
+            }
+        }
+        let start = start.ok_or(IdmFailure::NoStart)?;
+        // Breadth-first search, one roadblock per depth.
+        let offset = usize::from(q.parent(start) == Some(blocks[1].0));
+        let target = blocks[blocks.len() - 1].0;
+        let target_depth = blocks.len() - offset;
+        let mut queue: VecDeque<Option<LaneRef>> = VecDeque::from([Some(start), None]);
+        let mut parent: BTreeMap<(LaneRef, usize), Option<LaneRef>> = BTreeMap::new();
+        parent.insert((start, 1), None);
+        let (mut end, mut end_depth, mut depth) = (start, 1usize, 1usize);
+        while let Some(cur) = queue.pop_front() {
+            if depth > target_depth {
+                break;
+            }
+            let Some(cur) = cur else {
+                depth += 1;
+                queue.push_back(None);
+                if queue.front() == Some(&None) {
+                    break;
+                }
+                continue;
+            };
+            if q.parent(cur) == Some(target) && depth == target_depth {
+                end = cur;
+                end_depth = depth;
+                break;
+            }
+            for next in q.successors(cur) {
+                if candidates.contains(&next) {
+                    queue.push_back(Some(next));
+                    parent.insert((next, depth + 1), Some(cur));
+                    end = next;
+                    end_depth = depth + 1;
+                }
+            }
+        }
+        let mut plan = vec![end];
+        let (mut e, mut d) = (end, end_depth);
+        while let Some(Some(p)) = parent.get(&(e, d)) {
+            plan.push(*p);
+            e = *p;
+            d -= 1;
+        }
+        plan.reverse();
+        // Target speed: the first edge's limit (or the default), at least the ego's speed.
+        let limit = q
+            .speed_limit(plan[0])
+            .filter(|v| *v != 0.0)
+            .unwrap_or(self.cfg.target_speed);
+        let ego_speed = input.ego.v.abs();
+        self.target_speed = if limit > ego_speed { limit } else { ego_speed };
+        // Discrete path: every baseline point with its heading to the next point.
+        let mut pts: Vec<[f64; 3]> = Vec::new();
+        for e in &plan {
+            let b = q.baseline(*e);
+            for i in 0..b.len() {
+                let (u, v) = if i + 1 < b.len() {
+                    (b[i], b[i + 1])
+                } else if i > 0 {
+                    (b[i - 1], b[i])
+                } else {
+                    continue;
+                };
+                pts.push([b[i][0], b[i][1], (v[1] - u[1]).atan2(v[0] - u[0])]);
+            }
+        }
+        let line: Vec<Point2> = pts.iter().map(|p| [p[0], p[1]]).collect();
+        let mut progress = vec![0.0];
+        for w in line.windows(2) {
+            let last = progress[progress.len() - 1];
+            progress.push(last + (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]));
+        }
+        // `create_path_from_se2`: drop state i when progress[i+1] ≈ progress[i]; the zip with
+        // n−1 flags drops the last state too.
+        let states: Vec<[f64; 4]> = (0..pts.len().saturating_sub(1))
+            .filter(|&i| (progress[i + 1] - progress[i]).abs() > 1e-8)
+            .map(|i| [progress[i], pts[i][0], pts[i][1], pts[i][2]])
+            .collect();
+        if states.len() < 2 {
+            return Err(IdmFailure::ShortPath);
+        }
+        let mut unwrapped = Vec::with_capacity(states.len());
+        for s in &states {
+            let h = match unwrapped.last() {
+                Some(&prev) => prev + principal_value(s[3] - prev),
+                None => s[3],
+            };
+            unwrapped.push(h);
+        }
+        Ok(EgoPath {
+            states,
+            unwrapped,
+            line,
+            candidates,
+        })
+    }
+
+    /// The devkit's `compute_planner_trajectory` for this iteration.
+    pub fn plan(&mut self, input: &PlannerInput<'_>) -> Trajectory {
+        if self.path.is_none() && self.failure.is_none() {
+            match self.init(input) {
+                Ok(p) => self.path = Some(p),
+                Err(f) => self.failure = Some(f),
+            }
+        }
+        let Some(path) = &self.path else {
+            return crate::planners::constant_velocity(input);
+        };
+        let cfg = &self.cfg;
+        let p = input.params;
+        let center = input.ego.center(&p);
+        // Occupancy map: agents within the radius, then red-light connectors of the route.
+        struct Obj {
+            poly: Vec<Point2>,
+            heading: f64,
+            speed: f64,
+            red_light: bool,
+        }
+        let mut objs: Vec<Obj> = input
+            .agents
+            .iter()
+            .filter(|a| (a.bx.x - center[0]).hypot(a.bx.y - center[1]) < cfg.occupancy_radius)
+            .map(|a| Obj {
+                poly: ring(&a.bx).to_vec(),
+                heading: a.bx.heading,
+                // Static objects are not `Agent`s: their projected speed is 0.
+                speed: match a.category {
+                    Category::Vehicle | Category::Pedestrian | Category::Bicycle => a.speed,
+                    _ => 0.0,
+                },
+                red_light: false,
+            })
+            .collect();
+        for l in input.lights {
+            let r = LaneRef::Connector(l.connector_fid);
+            if l.status == TrafficLightStatus::Red && path.candidates.contains(&r) {
+                if let Some(poly) = input.map.polygon(r) {
+                    objs.push(Obj {
+                        poly: poly.exterior.clone(),
+                        heading: 0.0,
+                        speed: 0.0,
+                        red_light: true,
+                    });
+                }
+            }
+        }
+        let horizon = cfg.samples as f64 * cfg.sample_interval;
+        let mut progress = project(&path.line, center);
+        let mut v = input.ego.v;
+        let d = p.rear_axle_to_center;
+        let pose_at = |prog: f64| path.at(path.clamp(prog));
+        let to_point = |c: [f64; 3], t: f64, v: f64| TrajectoryPoint {
+            t,
+            x: c[0] - d * c[2].cos(),
+            y: c[1] - d * c[2].sin(),
+            heading: c[2],
+            v,
+        };
+        let mut pts = vec![to_point(pose_at(progress), input.time_s, v)];
+        // The state whose footprint the leader search uses: the real ego, then the projections.
+        let mut ego_box = input.ego.footprint(&p);
+        let t0_us = (input.time_s * 1e6).round() as i64;
+        let step_us = (cfg.sample_interval * 1e6) as i64;
+        for k in 1..=cfg.samples {
+            let fp = ring(&ego_box);
+            let trimmed = path.trim(
+                path.clamp(progress),
+                path.clamp(progress + self.target_speed.abs() * horizon),
+            );
+            let corridor = Corridor::new(&trimmed, p.width / 2.0, fp);
+            let mut nearest: Option<(f64, usize)> = None;
+            for (i, o) in objs.iter().enumerate() {
+                if corridor.intersects(&o.poly) {
+                    let dist = polygon_distance(&fp, &o.poly);
+                    if nearest.is_none_or(|(best, _)| dist < best) {
+                        nearest = Some((dist, i));
+                    }
+                }
+            }
+            // (gap to the leader's rear, leader speed along the ego heading, leader rear length)
+            let (lead_x, lead_v, lead_lr) = match nearest {
+                Some((dist, i)) if objs[i].red_light => (dist, 0.0, 0.0),
+                Some((dist, i)) => {
+                    let rel = principal_value(objs[i].heading - ego_box.heading);
+                    (dist, objs[i].speed * rel.cos(), 0.0)
+                }
+                None => (path.end() - progress, 0.0, p.length() / 2.0),
+            };
+            // Forward-Euler IDM over one sample interval from progress 0.
+            let s_star = cfg.min_gap
+                + v * cfg.headway
+                + v * (v - lead_v) / (2.0 * (cfg.accel_max * cfg.decel_max).sqrt());
+            let s_alpha = (lead_x - lead_lr).max(cfg.min_gap);
+            let accel = cfg.accel_max
+                * (1.0 - (v / self.target_speed).powi(4) - (s_star / s_alpha).powi(2));
+            progress += cfg.sample_interval * v;
+            // `solve_forward_euler_idm_policy` clips the acceleration to [−decel, accel].
+            let accel = accel.clamp(-cfg.decel_max, cfg.accel_max);
+            v = (v + cfg.sample_interval * accel).max(0.0);
+            let c = pose_at(progress);
+            let t = (t0_us + k as i64 * step_us) as f64 * 1e-6;
+            pts.push(to_point(c, t, v));
+            ego_box = OrientedBox {
+                x: c[0],
+                y: c[1],
+                heading: c[2],
+                length: p.length(),
+                width: p.width,
+            };
+        }
+        Trajectory::new(pts)
+    }
+}
