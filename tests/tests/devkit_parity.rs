@@ -293,16 +293,16 @@ fn carp_metrics_on_carp_rollouts_match_the_devkit() {
     );
 }
 
-type Planner = fn(&carp_sim::PlannerInput<'_>) -> carp_sim::Trajectory;
-
-fn idm_default(i: &carp_sim::PlannerInput<'_>) -> carp_sim::Trajectory {
-    carp_sim::planners::idm(i, &carp_sim::planners::IdmConfig::default())
-}
+/// A fresh planner for one scenario (the IDM planner keeps its path between iterations).
+type Planner = fn() -> Box<dyn FnMut(&carp_sim::PlannerInput<'_>) -> carp_sim::Trajectory>;
 
 const PLANNERS: [(&str, Planner); 3] = [
-    ("expert", carp_sim::planners::log_replay),
-    ("idm", idm_default),
-    ("cv", carp_sim::planners::constant_velocity),
+    ("expert", || Box::new(carp_sim::planners::log_replay)),
+    ("idm", || {
+        let mut p = carp_sim::planners::IdmPlanner::new(carp_sim::planners::IdmConfig::default());
+        Box::new(move |i| p.plan(i))
+    }),
+    ("cv", || Box::new(carp_sim::planners::constant_velocity)),
 ];
 
 /// carp's simulation of one fixture scenario with one planner.
@@ -316,8 +316,8 @@ fn carp_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_sim::Scena
         .unwrap();
     let spec = ScenarioSpec::at_frame(c.log, frame, sc["scenario_type"].as_str().unwrap());
     let q = MapQuery::new(c.map);
-    let mut planner = p;
-    carp_sim::simulate(c.log, &q, &spec, &mut planner, &SimConfig::default()).unwrap()
+    let mut planner = p();
+    carp_sim::simulate(c.log, &q, &spec, &mut *planner, &SimConfig::default()).unwrap()
 }
 
 /// Writes carp's rollouts of the fixture scenarios in the harness's input format to
@@ -408,6 +408,9 @@ fn sim_gaps(planner: &str) -> Vec<(String, f64, f64, f64)> {
 
 fn check_sim(planner: &str) {
     let gaps = sim_gaps(planner);
+    for (n, g, ds, cs) in &gaps {
+        eprintln!("{planner} {n}: max gap {g:.1e} m, devkit {ds:.4} carp {cs:.4}");
+    }
     let bad: Vec<String> = gaps
         .iter()
         .filter(|(_, g, ds, cs)| *g > 0.05 || (ds - cs).abs() > 0.01)
@@ -423,19 +426,16 @@ fn check_sim(planner: &str) {
 }
 
 #[test]
-#[ignore = "simulation parity (issue 10 item 5/6): carp's tracker/bicycle/IDM are not yet the devkit's"]
 fn simulated_expert_matches_the_devkit() {
     check_sim("expert");
 }
 
 #[test]
-#[ignore = "simulation parity (issue 10 item 5/6): carp's tracker/bicycle/IDM are not yet the devkit's"]
 fn simulated_idm_matches_the_devkit() {
     check_sim("idm");
 }
 
 #[test]
-#[ignore = "simulation parity (issue 10 item 5): carp's tracker/bicycle are not yet the devkit's"]
 fn simulated_constant_velocity_matches_the_devkit() {
     check_sim("cv");
 }

@@ -198,12 +198,14 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
                         &cfg,
                     )?,
                     _ => {
-                        let c = carp_sim::planners::IdmConfig::default();
+                        let mut p = carp_sim::planners::IdmPlanner::new(
+                            carp_sim::planners::IdmConfig::default(),
+                        );
                         simulate(
                             log,
                             &q,
                             &spec,
-                            &mut |i: &carp_sim::PlannerInput<'_>| carp_sim::planners::idm(i, &c),
+                            &mut |i: &carp_sim::PlannerInput<'_>| p.plan(i),
                             &cfg,
                         )?
                     }
@@ -323,10 +325,10 @@ fn ols_row(
         .collect();
     let on_devkit_plans = open_loop_scores(&expert, &plans, &cfg.params, &ols)?;
     let t = Instant::now();
-    let idm_cfg = carp_sim::planners::IdmConfig::default();
+    let mut idm = carp_sim::planners::IdmPlanner::new(carp_sim::planners::IdmConfig::default());
     let mut p = |i: &carp_sim::PlannerInput<'_>| match planner {
         "expert" => carp_sim::planners::log_replay(i),
-        "idm" => carp_sim::planners::idm(i, &idm_cfg),
+        "idm" => idm.plan(i),
         _ => carp_sim::planners::constant_velocity(i),
     };
     let own = carp_sim::open_loop::open_loop(log, q, spec, &mut p, cfg, &ols)?;

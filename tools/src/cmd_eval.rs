@@ -8,7 +8,7 @@ use carp_ingest::map::{MapModel, read_map, resolve_map};
 use carp_sim::map_query::MapQuery;
 use carp_sim::metrics::open_loop::OlsConfig;
 use carp_sim::open_loop::{OpenLoopResult, open_loop};
-use carp_sim::planners::{IdmConfig, constant_velocity, idm, log_replay};
+use carp_sim::planners::{IdmConfig, IdmPlanner, constant_velocity, log_replay};
 use carp_sim::report::{summary, write_csv};
 use carp_sim::{PlannerRate, ScenarioResult, ScenarioSpec, SimConfig, SimJob, simulate_many};
 use clap::{Args, Subcommand};
@@ -213,10 +213,12 @@ impl Scenarios {
         let mut failed = 0;
         for (spec, log, loc) in &self.specs {
             let q = MapQuery::new(&self.maps[loc]);
+            // A fresh IDM per scenario: it plans its lane path once, at its first call.
+            let mut idm = IdmPlanner::new(idm_cfg);
             let mut p = |i: &carp_sim::PlannerInput<'_>| match (name, ctx) {
                 ("expert", _) => log_replay(i),
                 ("cv", _) => constant_velocity(i),
-                ("idm", _) => idm(i, &idm_cfg),
+                ("idm", _) => idm.plan(i),
                 (_, Some(c)) => crate::model_planner::plan_query(c, i),
                 _ => constant_velocity(i),
             };
@@ -259,8 +261,8 @@ impl Scenarios {
             "idm" => {
                 let idm_cfg = IdmConfig::default();
                 simulate_many(&jobs, cfg, move || {
-                    let c = idm_cfg;
-                    move |i: &carp_sim::PlannerInput<'_>| idm(i, &c)
+                    let mut p = IdmPlanner::new(idm_cfg);
+                    move |i: &carp_sim::PlannerInput<'_>| p.plan(i)
                 })
             }
             "model" => {
