@@ -590,7 +590,6 @@ fn carp_open_loop_metrics_on_devkit_plans_match_the_devkit() {
 fn carp_open_loop_simulation_matches_the_devkit_for_cv_and_expert() {
     use carp_sim::metrics::open_loop::OlsConfig;
     use carp_sim::open_loop::open_loop;
-    use carp_sim::planners::{constant_velocity, log_replay};
     let fx = ols_fixture();
     let d = data();
     let cfg = SimConfig::default();
@@ -609,13 +608,11 @@ fn carp_open_loop_simulation_matches_the_devkit_for_cv_and_expert() {
             .unwrap();
         let spec = ScenarioSpec::at_frame(log, frame, sc["scenario_type"].as_str().unwrap());
         let tok = &sc["token"].as_str().unwrap()[..8];
-        for (key, planner) in [
-            ("ols/cv", constant_velocity as Planner),
-            ("ols/expert", log_replay as Planner),
-        ] {
+        for (key, name) in [("ols/cv", "cv"), ("ols/expert", "expert")] {
             let run = &sc["runs"][key];
-            let mut p = planner;
-            let r = open_loop(log, &q, &spec, &mut p, &cfg, &ols).unwrap();
+            let make = PLANNERS.iter().find(|(n, _)| *n == name).unwrap().1;
+            let mut p = make();
+            let r = open_loop(log, &q, &spec, &mut *p, &cfg, &ols).unwrap();
             if key == "ols/cv" {
                 for (mine, theirs) in r.plans.iter().zip(run["plans"].as_array().unwrap()) {
                     for row in theirs.as_array().unwrap() {

@@ -46,7 +46,11 @@ fn cache(out: &Path, cfg: &FeatureConfig) -> (Vec<Batch>, DrivableRaster) {
         cfg.raster_cell_m,
         "x".into(),
     );
-    write_pack(&pack, &c.join("maps").join(format!("{}.arrow", src.location))).unwrap();
+    write_pack(
+        &pack,
+        &c.join("maps").join(format!("{}.arrow", src.location)),
+    )
+    .unwrap();
     let r = build_cache(&BuildOptions::new(c.join("index.arrow"), &c, cfg.clone())).unwrap();
     assert_eq!(r.failures, 0);
     let loader = Loader::open(
