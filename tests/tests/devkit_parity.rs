@@ -582,12 +582,13 @@ fn carp_open_loop_metrics_on_devkit_plans_match_the_devkit() {
     );
 }
 
-/// carp's open-loop simulation (log-replayed ego, planner queried at the sampled iterations) with
-/// its constant-velocity and log-replay planners gives the devkit's OLS metrics for its
-/// constant-velocity planner and `LogFuturePlanner`, and carp's constant-velocity trajectories
-/// are the devkit harness's (same poses at the devkit's sample times).
+/// carp's open-loop simulation (log-replayed ego, planner queried at the sampled iterations)
+/// with its constant-velocity, log-future expert and IDM planners gives the devkit's OLS metric
+/// scores and scenario score for its constant-velocity planner, `LogFuturePlanner` and
+/// `IDMPlanner`, and carp's constant-velocity trajectories are the devkit harness's (same poses
+/// at the devkit's sample times).
 #[test]
-fn carp_open_loop_simulation_matches_the_devkit_for_cv_and_expert() {
+fn carp_open_loop_simulation_matches_the_devkit_for_cv_expert_and_idm() {
     use carp_sim::metrics::open_loop::OlsConfig;
     use carp_sim::open_loop::open_loop;
     let fx = ols_fixture();
@@ -608,8 +609,15 @@ fn carp_open_loop_simulation_matches_the_devkit_for_cv_and_expert() {
             .unwrap();
         let spec = ScenarioSpec::at_frame(log, frame, sc["scenario_type"].as_str().unwrap());
         let tok = &sc["token"].as_str().unwrap()[..8];
-        for (key, name) in [("ols/cv", "cv"), ("ols/expert", "expert")] {
+        for (key, name) in [
+            ("ols/cv", "cv"),
+            ("ols/expert", "expert"),
+            ("ols/idm", "idm"),
+        ] {
             let run = &sc["runs"][key];
+            if run.get("metrics").is_none() {
+                continue; // the devkit's IDMPlanner failed on this scene (one-roadblock route)
+            }
             let make = PLANNERS.iter().find(|(n, _)| *n == name).unwrap().1;
             let mut p = make();
             let r = open_loop(log, &q, &spec, &mut *p, &cfg, &ols).unwrap();
@@ -640,7 +648,10 @@ fn carp_open_loop_simulation_matches_the_devkit_for_cv_and_expert() {
             }
         }
     }
-    assert!(checked >= 5 * 2 * 20, "only {checked} values checked");
+    assert!(
+        checked >= 5 * 2 * 24 + 5 * 8,
+        "only {checked} values checked"
+    );
     assert!(
         max_gap < 1e-4,
         "carp's CV trajectory is {max_gap} m from the devkit harness's"
