@@ -83,15 +83,17 @@ fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
         if d == 0.0 {
             continue;
         }
-        for r in c + 1..n {
-            let f = a[r][c] / d;
+        let (top, rest) = a.split_at_mut(c + 1);
+        let pivot_row = &top[c];
+        for (i, row) in rest.iter_mut().enumerate() {
+            let f = row[c] / d;
             if f == 0.0 {
                 continue;
             }
-            for k in c..n {
-                a[r][k] -= f * a[c][k];
+            for (x, p) in row[c..].iter_mut().zip(&pivot_row[c..]) {
+                *x -= f * p;
             }
-            b[r] -= f * b[c];
+            b[c + 1 + i] -= f * b[c];
         }
     }
     let mut x = vec![0.0; n];
@@ -288,12 +290,9 @@ pub fn track(s: &VehicleState, traj: &Trajectory, cfg: &LqrConfig, p: &VehiclePa
         let (s01, s12) = (v * dt, v * dt / l);
         // S = [[1, s01, 0], [0, 1, s12], [0, 0, 1]].
         let mul = |m: [f64; 3]| [m[0] + s01 * m[1], m[1] + s12 * m[2], m[2]];
-        for c in 0..3 {
-            let col = mul([a[0][c], a[1][c], a[2][c]]);
-            for (r, v) in col.into_iter().enumerate() {
-                a[r][c] = v;
-            }
-        }
+        // S·A, one column at a time.
+        let cols = [0, 1, 2].map(|c| mul([a[0][c], a[1][c], a[2][c]]));
+        a = std::array::from_fn(|r| std::array::from_fn(|c| cols[c][r]));
         b = mul(b);
         b[2] += dt;
         g = mul(g);

@@ -491,15 +491,16 @@ impl IdmPlanner {
             .collect();
         for l in input.lights {
             let r = LaneRef::Connector(l.connector_fid);
-            if l.status == TrafficLightStatus::Red && path.candidates.contains(&r) {
-                if let Some(poly) = input.map.polygon(r) {
-                    objs.push(Obj {
-                        poly: poly.exterior.clone(),
-                        heading: 0.0,
-                        speed: 0.0,
-                        red_light: true,
-                    });
-                }
+            if l.status == TrafficLightStatus::Red
+                && path.candidates.contains(&r)
+                && let Some(poly) = input.map.polygon(r)
+            {
+                objs.push(Obj {
+                    poly: poly.exterior.clone(),
+                    heading: 0.0,
+                    speed: 0.0,
+                    red_light: true,
+                });
             }
         }
         let horizon = cfg.samples as f64 * cfg.sample_interval;

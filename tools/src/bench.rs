@@ -67,6 +67,9 @@ pub fn run(a: BenchArgs) -> Result<()> {
     if what == "device" {
         return crate::device_check::run(&a);
     }
+    if what == "closed-loop" {
+        return bench_closed_loop(&a);
+    }
     let all = what == "all";
     let data = a.out.join("synth");
     let cache = a.out.join("cache");
@@ -332,6 +335,130 @@ fn bench_loader(cache: &Path, json: bool) -> Result<()> {
         },
     ] {
         print_line(&l, json);
+    }
+    Ok(())
+}
+
+/// The `carp synth` runs the closed-loop devkit fixture was made from: (location, seed, logs,
+/// minutes); see `tests/fixtures/devkit/closed_loop/README.md`.
+const DEVKIT_FIXTURE_SYNTH: [(&str, u64, usize, f64); 3] = [
+    ("us-nv-las-vegas-strip", 11, 2, 2.0),
+    ("us-ma-boston", 12, 2, 2.0),
+    ("us-pa-pittsburgh-hazelwood", 13, 2, 2.0),
+];
+
+/// Reads a JSON file, gunzipping it when it ends in `.gz`.
+fn read_json_maybe_gz(path: &Path) -> Result<serde_json::Value> {
+    use std::io::Read;
+    let bytes = std::fs::read(path).with_context(|| format!("{}", path.display()))?;
+    let text = if path.extension().is_some_and(|e| e == "gz") {
+        let mut s = String::new();
+        flate2::read::GzDecoder::new(&bytes[..])
+            .read_to_string(&mut s)
+            .with_context(|| format!("{}: gunzip", path.display()))?;
+        s
+    } else {
+        String::from_utf8(bytes).with_context(|| format!("{}: not UTF-8", path.display()))?
+    };
+    serde_json::from_str(&text).with_context(|| format!("{}: JSON", path.display()))
+}
+
+/// Closed loop: carp's wall time per scenario (simulation + CLS-NR metrics, one thread) for
+/// the expert, IDM and constant-velocity planners on the devkit fixture's scenarios, beside the
+/// devkit's own per-scenario times recorded in the fixture (`sim_seconds + metric_seconds` of
+/// `scripts/devkit/closed_loop.py simulate`) for the runs the devkit completed.
+fn bench_closed_loop(a: &BenchArgs) -> Result<()> {
+    use carp_sim::planners::{IdmConfig, IdmPlanner, constant_velocity, log_replay};
+    use carp_sim::{ScenarioSpec, SimConfig, simulate};
+    let fx = read_json_maybe_gz(&a.fixture)?;
+    let root = a.out.join("closed-loop");
+    let mut dirs = Vec::new();
+    for (loc, seed, logs, minutes) in DEVKIT_FIXTURE_SYNTH {
+        let out = root.join(loc);
+        let stamp = out.join(".bench-params");
+        let params = format!("{seed} {logs} {minutes}");
+        if std::fs::read_to_string(&stamp).ok().as_deref() != Some(params.as_str()) {
+            carp_synth::synth(&carp_synth::SynthOptions {
+                out: out.clone(),
+                seed,
+                logs,
+                minutes_per_log: minutes,
+                location: loc.into(),
+                agent_density: 1.0,
+            })?;
+            std::fs::write(&stamp, &params)?;
+        }
+        dirs.push(out);
+    }
+    let (logs, maps) = crate::cmd_devkit::load_synth(&dirs)?;
+    let queries: std::collections::BTreeMap<&str, carp_sim::map_query::MapQuery<'_>> = maps
+        .iter()
+        .map(|(k, m)| (k.as_str(), carp_sim::map_query::MapQuery::new(m)))
+        .collect();
+    let cfg = SimConfig::default();
+    let scenarios = fx["scenarios"]
+        .as_array()
+        .context("fixture: no scenarios")?;
+    for planner in ["expert", "idm", "cv"] {
+        let (mut carp, mut devkit, mut n) = (0.0, 0.0, 0usize);
+        for sc in scenarios {
+            let run = &sc["runs"][format!("nr/{planner}")];
+            let (Some(ds), Some(dm)) =
+                (run["sim_seconds"].as_f64(), run["metric_seconds"].as_f64())
+            else {
+                continue; // the devkit failed this run
+            };
+            let name = sc["log_name"].as_str().context("log_name")?;
+            let token = sc["token"].as_str().context("token")?;
+            let (log, loc) = logs
+                .get(name)
+                .with_context(|| format!("fixture log {name} not in the generated data"))?;
+            let frame = log
+                .frames
+                .iter()
+                .position(|f| f.token.hex() == token)
+                .with_context(|| format!("token {token} not in {name}"))?;
+            let spec =
+                ScenarioSpec::at_frame(log, frame, sc["scenario_type"].as_str().unwrap_or(""));
+            let q = &queries[loc.as_str()];
+            let t = Instant::now();
+            match planner {
+                "expert" => simulate(log, q, &spec, &mut log_replay, &cfg)?,
+                "cv" => simulate(log, q, &spec, &mut constant_velocity, &cfg)?,
+                _ => {
+                    let mut p = IdmPlanner::new(IdmConfig::default());
+                    simulate(log, q, &spec, &mut |i| p.plan(i), &cfg)?
+                }
+            };
+            carp += t.elapsed().as_secs_f64();
+            devkit += ds + dm;
+            n += 1;
+        }
+        if n == 0 {
+            continue;
+        }
+        let (c, d) = (carp / n as f64, devkit / n as f64);
+        let name: &'static str = match planner {
+            "expert" => "closed loop per scenario (expert)",
+            "idm" => "closed loop per scenario (idm)",
+            _ => "closed loop per scenario (cv)",
+        };
+        print_line(
+            &Line {
+                name,
+                value: c,
+                unit: "s",
+                target: "devkit / 20".into(),
+                baseline: Some((d, "devkit (fixture)")),
+            },
+            a.json,
+        );
+        if !a.json {
+            println!(
+                "  {n} scenarios: devkit {d:.1} s, carp {c:.3} s, devkit/carp {:.0}x",
+                d / c
+            );
+        }
     }
     Ok(())
 }

@@ -386,10 +386,18 @@ pub struct BenchArgs {
     /// Minutes per log.
     #[arg(long, default_value_t = 2.0)]
     pub minutes: f64,
-    /// Which benchmark: ingest, cache, loader, train, all, or device (the GPU check's
-    /// backend probe: needs --cache; not part of all).
+    /// Which benchmark: ingest, cache, loader, train, all, device (the GPU check's
+    /// backend probe: needs --cache; not part of all) or closed-loop (carp's per-scenario
+    /// simulation time on the devkit fixture's scenarios against the devkit's; not part of all).
     #[arg(long, default_value = "all")]
     pub what: String,
+    /// `--what closed-loop`: the devkit fixture (JSON, optionally gzipped) naming the
+    /// scenarios and holding the devkit's per-scenario times.
+    #[arg(
+        long,
+        default_value = "tests/fixtures/devkit/closed_loop/devkit_runs.json.gz"
+    )]
+    pub fixture: PathBuf,
     /// Print results as JSON lines.
     #[arg(long)]
     pub json: bool,

@@ -71,14 +71,17 @@ fn row_state(r: &serde_json::Value, t0: i64) -> Result<VehicleState> {
     })
 }
 
-/// Runs `carp eval devkit-parity`.
-pub fn run(a: DevkitParityArgs) -> Result<()> {
-    let text =
-        std::fs::read_to_string(&a.fixture).with_context(|| format!("{}", a.fixture.display()))?;
-    let fx: serde_json::Value = serde_json::from_str(&text)?;
+/// Logs (by name, with their location) and maps of `carp synth --out` folders.
+pub type SynthData = (
+    BTreeMap<String, (LogData, String)>,
+    BTreeMap<String, MapModel>,
+);
+
+/// Reads every log and the map of each `carp synth --out` folder in `dirs`.
+pub fn load_synth(dirs: &[PathBuf]) -> Result<SynthData> {
     let mut logs: BTreeMap<String, (LogData, String)> = BTreeMap::new();
     let mut maps: BTreeMap<String, MapModel> = BTreeMap::new();
-    for dir in &a.synth {
+    for dir in dirs {
         let mut dbs: Vec<PathBuf> = std::fs::read_dir(dir.join("data"))?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| p.extension().is_some_and(|e| e == "db"))
@@ -100,6 +103,15 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
             read_map(&src.gpkg, &src.location, &src.version)?,
         );
     }
+    Ok((logs, maps))
+}
+
+/// Runs `carp eval devkit-parity`.
+pub fn run(a: DevkitParityArgs) -> Result<()> {
+    let text =
+        std::fs::read_to_string(&a.fixture).with_context(|| format!("{}", a.fixture.display()))?;
+    let fx: serde_json::Value = serde_json::from_str(&text)?;
+    let (logs, maps) = load_synth(&a.synth)?;
     let cfg = SimConfig::default();
     let (mut checked, mut bad) = (0usize, 0usize);
     let mut per_metric: BTreeMap<String, (usize, f64)> = BTreeMap::new();
