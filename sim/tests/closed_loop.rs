@@ -246,3 +246,28 @@ fn idm_stops_for_a_red_light_at_the_connector() {
     // The devkit tracker's curvature term starts the turn early, so the ego stands ~0.3 m left.
     assert!(end.v < 0.2 && end.y.abs() < 0.5, "{end:?}");
 }
+
+#[test]
+fn idm_on_a_one_roadblock_route_fails_as_the_devkit_and_falls_back() {
+    // The devkit's IDMPlanner asserts on routes of fewer than two roadblocks; carp's reports it
+    // and drives constant velocity instead, so the run still completes.
+    let map = straight_map();
+    let q = MapQuery::new(&map);
+    let log = straight_log();
+    let spec = ScenarioSpec::at_frame(&log, 60, "stationary");
+    let mut p = IdmPlanner::new(IdmConfig::default());
+    let idm_run = simulate(&log, &q, &spec, &mut |i| p.plan(i), &SimConfig::default()).unwrap();
+    assert_eq!(
+        p.failure(),
+        Some(carp_sim::planners::IdmFailure::ShortRoute)
+    );
+    let cv_run = simulate(
+        &log,
+        &q,
+        &spec,
+        &mut constant_velocity,
+        &SimConfig::default(),
+    )
+    .unwrap();
+    assert_eq!(idm_run.ego, cv_run.ego);
+}
