@@ -15,7 +15,9 @@ use carp_ingest::mappack::{DrivableRaster, MapPack, write_pack};
 use carp_train::TrainConfig;
 use carp_train::config::Stage;
 use carp_train::device::{DeviceChoice, select};
-use carp_train::diagnostics::{AgentErrors, add_agent_errors, constant_velocity_agents};
+use carp_train::diagnostics::{
+    AgentErrors, SelectorStats, add_agent_errors, constant_velocity_agents,
+};
 use carp_train::model::Planner;
 use carp_train::plan::plan;
 use carp_train::run::{TrainOptions, train};
@@ -111,15 +113,15 @@ fn il_planner_beats_constant_velocity_on_its_training_log() {
         .unwrap()
     };
     let mut tc = config(Stage::Transition, &features);
-    tc.training.max_steps = 60;
+    tc.training.max_steps = 100;
     let t = run(&tc, &tmp.path().join("transition"));
     let mut ic = config(Stage::Il, &features);
-    ic.training.max_steps = 120;
-    ic.training.init_from = Some(t.checkpoint.unwrap().display().to_string());
+    ic.training.max_steps = 200;
+    ic.training.init_from = Some(t.checkpoint.clone().unwrap().display().to_string());
     let r = run(&ic, &tmp.path().join("il"));
     let dev = select(DeviceChoice::Cpu).unwrap();
     let planner =
-        carp_train::checkpoint::load_model(&r.checkpoint.unwrap(), Planner::new(&ic, &dev))
+        carp_train::checkpoint::load_model(r.checkpoint.as_ref().unwrap(), Planner::new(&ic, &dev))
             .unwrap();
 
     let d = Dims::from_config(&features);
@@ -127,6 +129,9 @@ fn il_planner_beats_constant_velocity_on_its_training_log() {
     let dims = (d.n, d.h1, d.t);
     let (mut model_agents, mut cv_agents) = (AgentErrors::new(&[]), AgentErrors::new(&[]));
     let (mut ade, mut cv_ade, mut n) = (0.0f64, 0.0f64, 0usize);
+    // Diagnostics only (printed): the positive mode's rollout and the selector.
+    let (mut pos_ade, mut pos_n, mut top_ade) = (0.0f64, 0usize, 0.0f64);
+    let mut sel = SelectorStats::default();
     for batch in &batches {
         let out = plan(&planner, batch, &ic, &dev, &drivable).unwrap();
         add_agent_errors(&mut model_agents, batch, &out.agents, dims);
@@ -136,7 +141,21 @@ fn il_planner_beats_constant_velocity_on_its_training_log() {
             let o = (b * d.h1 + d.h1 - 1) * D_A;
             let (vx, vy) = (batch.ego_history[o + 4], batch.ego_history[o + 5]);
             let traj = &out.selections[b].trajectory;
+            let k_modes = out.num_modes;
+            let positive = batch.mode[b];
+            let pos_traj = (positive >= 0).then(|| {
+                let m = positive as usize;
+                sel.add(&out.mode_probs[b * k_modes..(b + 1) * k_modes], m);
+                &out.candidates[(b * k_modes + m) * out.steps * 3..(b * k_modes + m + 1) * out.steps * 3]
+            });
+            let probs = &out.mode_probs[b * k_modes..(b + 1) * k_modes];
+            let top = (0..k_modes)
+                .max_by(|&x, &y| probs[x].total_cmp(&probs[y]).then(y.cmp(&x)))
+                .unwrap_or(0);
+            let top_traj =
+                &out.candidates[(b * k_modes + top) * out.steps * 3..(b * k_modes + top + 1) * out.steps * 3];
             let (mut e, mut c, mut k) = (0.0f64, 0.0f64, 0usize);
+            let (mut pe, mut te) = (0.0f64, 0.0f64);
             for s in 0..out.steps.min(d.t) {
                 if !batch.ego_future_mask[b * d.t + s] {
                     continue;
@@ -145,12 +164,21 @@ fn il_planner_beats_constant_velocity_on_its_training_log() {
                 let ts = (s + 1) as f32 * dt;
                 e += f64::from((traj[s * 3] - g[0]).hypot(traj[s * 3 + 1] - g[1]));
                 c += f64::from((vx * ts - g[0]).hypot(vy * ts - g[1]));
+                te += f64::from((top_traj[s * 3] - g[0]).hypot(top_traj[s * 3 + 1] - g[1]));
+                if let Some(p) = pos_traj {
+                    pe += f64::from((p[s * 3] - g[0]).hypot(p[s * 3 + 1] - g[1]));
+                }
                 k += 1;
             }
             if k > 0 {
                 ade += e / k as f64;
                 cv_ade += c / k as f64;
+                top_ade += te / k as f64;
                 n += 1;
+                if pos_traj.is_some() {
+                    pos_ade += pe / k as f64;
+                    pos_n += 1;
+                }
             }
         }
     }
@@ -158,10 +186,21 @@ fn il_planner_beats_constant_velocity_on_its_training_log() {
     let (ade, cv_ade) = (ade / n as f64, cv_ade / n as f64);
     eprintln!(
         "{n} samples: planner ADE {ade:.3} m vs constant velocity {cv_ade:.3} m; agents ADE {:.3} \
-         m vs constant velocity {:.3} m ({} agents)",
+         m vs constant velocity {:.3} m ({} agents); positive-mode ADE {:.3} m; top-mode ADE {:.3} \
+         m; selector top-1 \
+         {:.3} top-5 {:.3} majority {:.3}; losses transition {:.3} -> {:.3}, IL {:.3} -> {:.3}",
         model_agents.ade(),
         cv_agents.ade(),
-        cv_agents.agents
+        cv_agents.agents,
+        pos_ade / pos_n.max(1) as f64,
+        top_ade / n as f64,
+        sel.top1_accuracy(),
+        sel.top5_accuracy(),
+        sel.majority_accuracy(),
+        t.losses[0],
+        t.losses.last().copied().unwrap_or(f32::NAN),
+        r.losses[0],
+        r.losses.last().copied().unwrap_or(f32::NAN),
     );
     assert!(
         ade < cv_ade,

@@ -81,15 +81,23 @@ impl TransitionModel {
         Tensor::cat(vec![x, y, dh + h], 3)
     }
 
-    /// L1 on valid future steps: mean over valid (agent, step) of |dx| + |dy| + |dh|.
+    /// L1 on valid future steps: mean over valid (agent, step) of |dx| + |dy| + |dh|, the
+    /// heading error wrapped to [-pi, pi] (oncoming traffic sits at heading +-pi in the anchor
+    /// frame, where an unwrapped difference of a prediction at +pi and a log at -pi is 2 pi).
     pub fn loss(&self, pred: Tensor<4>, bt: &BatchTensors) -> Tensor<1> {
+        let [b, n, t, _] = pred.dims();
         let valid = bt.agents_future_valid.clone();
-        let l1: Tensor<3> = (pred - bt.agents_future.clone())
+        let diff = pred - bt.agents_future.clone();
+        let xy: Tensor<3> = diff
+            .clone()
+            .slice([0..b, 0..n, 0..t, 0..2])
             .abs()
             .sum_dim(3)
             .squeeze_dim(3);
+        let dh = diff.slice([0..b, 0..n, 0..t, 2..3]);
+        let wrapped: Tensor<3> = dh.clone().sin().atan2(dh.cos()).abs().squeeze_dim(3);
         let count = valid.clone().sum().clamp_min(1.0);
-        (l1 * valid).sum() / count
+        ((xy + wrapped) * valid).sum() / count
     }
 }
 
@@ -174,5 +182,33 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn heading_error_of_the_loss_is_wrapped() {
+        let _g = testkit::rng_lock();
+        let mut cfg = TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.layers = 1;
+        cfg.model.heads = 2;
+        let dev = Device::flex();
+        let m = TransitionModel::new(&cfg, &dev);
+        let batch = testkit::synthetic_batch(&cfg.features, 1, 5);
+        let d = Dims::from_config(&cfg.features);
+        let mut bt = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        let (n, t) = (d.n, d.t);
+        // Logged: every agent at the origin heading -3.1 rad at every step, all valid; the
+        // prediction at (1, -2) heading +3.1 rad: 3 m off, 2 pi - 6.2 = 0.0832 rad off.
+        let gt: Vec<f32> = (0..n * t).flat_map(|_| [0.0, 0.0, -3.1]).collect();
+        bt.agents_future = Tensor::from_data(TensorData::new(gt, [1, n, t, 3]), &dev);
+        bt.agents_future_valid = Tensor::ones([1, n, t], &dev);
+        let p: Vec<f32> = (0..n * t).flat_map(|_| [1.0, -2.0, 3.1]).collect();
+        let pred = Tensor::<4>::from_data(TensorData::new(p, [1, n, t, 3]), &dev);
+        let l = crate::tensors::scalar(m.loss(pred, &bt));
+        let want = 3.0 + (std::f32::consts::TAU - 6.2);
+        assert!((l - want).abs() < 1e-4, "loss {l}, want {want}");
     }
 }
