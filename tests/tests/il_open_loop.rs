@@ -48,7 +48,11 @@ fn cache(out: &Path, cfg: &FeatureConfig) -> (Vec<Batch>, DrivableRaster) {
         cfg.raster_cell_m,
         "x".into(),
     );
-    write_pack(&pack, &c.join("maps").join(format!("{}.arrow", src.location))).unwrap();
+    write_pack(
+        &pack,
+        &c.join("maps").join(format!("{}.arrow", src.location)),
+    )
+    .unwrap();
     let r = build_cache(&BuildOptions::new(c.join("index.arrow"), &c, cfg.clone())).unwrap();
     assert_eq!(r.failures, 0);
     let loader = Loader::open(
@@ -146,14 +150,15 @@ fn il_planner_beats_constant_velocity_on_its_training_log() {
             let pos_traj = (positive >= 0).then(|| {
                 let m = positive as usize;
                 sel.add(&out.mode_probs[b * k_modes..(b + 1) * k_modes], m);
-                &out.candidates[(b * k_modes + m) * out.steps * 3..(b * k_modes + m + 1) * out.steps * 3]
+                &out.candidates
+                    [(b * k_modes + m) * out.steps * 3..(b * k_modes + m + 1) * out.steps * 3]
             });
             let probs = &out.mode_probs[b * k_modes..(b + 1) * k_modes];
             let top = (0..k_modes)
                 .max_by(|&x, &y| probs[x].total_cmp(&probs[y]).then(y.cmp(&x)))
                 .unwrap_or(0);
-            let top_traj =
-                &out.candidates[(b * k_modes + top) * out.steps * 3..(b * k_modes + top + 1) * out.steps * 3];
+            let top_traj = &out.candidates
+                [(b * k_modes + top) * out.steps * 3..(b * k_modes + top + 1) * out.steps * 3];
             let (mut e, mut c, mut k) = (0.0f64, 0.0f64, 0usize);
             let (mut pe, mut te) = (0.0f64, 0.0f64);
             for s in 0..out.steps.min(d.t) {

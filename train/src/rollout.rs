@@ -223,7 +223,11 @@ pub fn agent_timeline(
             .slice([0..b, 0..n, 3..4])
             .atan2(a.clone().slice([0..b, 0..n, 2..3]));
         let pose = Tensor::cat(
-            vec![a.clone().slice([0..b, 0..n, 0..2]), h, a.slice([0..b, 0..n, 4..6])],
+            vec![
+                a.clone().slice([0..b, 0..n, 0..2]),
+                h,
+                a.slice([0..b, 0..n, 4..6]),
+            ],
             2,
         );
         let v: Tensor<2> = bt
@@ -250,7 +254,10 @@ pub fn agent_timeline(
     let mut prev: Tensor<3> = poses[w - 1].clone().slice([0..b, 0..n, 0..2]);
     let t_pred = pred.dims()[2];
     for t in 0..steps.saturating_sub(1).min(t_pred) {
-        let p: Tensor<3> = pred.clone().slice([0..b, 0..n, t..t + 1, 0..3]).reshape([b, n, 3]);
+        let p: Tensor<3> = pred
+            .clone()
+            .slice([0..b, 0..n, t..t + 1, 0..3])
+            .reshape([b, n, 3]);
         let xy = p.clone().slice([0..b, 0..n, 0..2]);
         let vel = (xy.clone() - prev).div_scalar(dt);
         prev = xy;
@@ -369,7 +376,10 @@ mod tests {
         cfg.model.heads = 2;
         let dev = Device::flex();
         let planner = Planner::new(&cfg, &dev).valid();
-        assert_eq!(planner.generator.ivm.window, 2, "4 frames at 0.5 s -> poses at -1 s, 0 s");
+        assert_eq!(
+            planner.generator.ivm.window, 2,
+            "4 frames at 0.5 s -> poses at -1 s, 0 s"
+        );
         let d = Dims::from_config(&cfg.features);
         let batch = testkit::synthetic_batch(&cfg.features, 1, 3);
         let bt = BatchTensors::from_batch(&batch, &d, &dev).unwrap();

@@ -499,9 +499,17 @@ mod tests {
         // Nearest first: slot 2 (window x 4, 9 -> local -6, -1), then slot 1 (7, 12 -> -3, 2);
         // time stamps -1 s and 0 s; velocity 5 m/s along the ego's heading.
         let xs: Vec<f32> = (0..4).map(|k| ag[k * D_A]).collect();
-        assert_eq!(xs, vec![-6.0, -1.0, -3.0, 2.0], "local x of the window poses");
+        assert_eq!(
+            xs,
+            vec![-6.0, -1.0, -3.0, 2.0],
+            "local x of the window poses"
+        );
         let ts: Vec<f32> = (0..4).map(|k| ag[k * D_A + 8]).collect();
-        assert_eq!(ts, vec![-1.0, 0.0, -1.0, 0.0], "time stamps of the window poses");
+        assert_eq!(
+            ts,
+            vec![-1.0, 0.0, -1.0, 0.0],
+            "time stamps of the window poses"
+        );
         assert!((0..4).all(|k| ag[k * D_A + 4] == 5.0 && ag[k * D_A + 5] == 0.0));
         assert_eq!(to_vec(tok.agents.1), vec![1.0, 1.0, 0.0, 1.0]);
         // Route 0 runs along y = 0 with 3 m spacing from x = 0: the nearest point to x = 10 is

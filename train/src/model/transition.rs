@@ -107,8 +107,8 @@ mod tests {
     use crate::diagnostics::constant_velocity_agents;
     use crate::testkit;
     use burn::module::Param;
-    use burn::nn::LinearConfig;
     use burn::nn::Initializer;
+    use burn::nn::LinearConfig;
     use burn::tensor::TensorData;
     use carp_cache::Dims;
 
@@ -155,7 +155,10 @@ mod tests {
         let cv = constant_velocity_agents(&batch, dims, f.future_step_s as f32);
         assert_eq!(pred.len(), cv.len());
         for (i, (p, c)) in pred.iter().zip(&cv).enumerate() {
-            assert!((p - c).abs() < 1e-4, "value {i}: model {p} vs constant velocity {c}");
+            assert!(
+                (p - c).abs() < 1e-4,
+                "value {i}: model {p} vs constant velocity {c}"
+            );
         }
     }
 
