@@ -556,8 +556,11 @@ mod training_tests {
         let mut tc = tiny_cfg(Stage::Transition);
         tc.training.lr = 1e-2;
         let t = run_n(&tc, &dir.join("tm"), vec![batch.clone(); 40], 1, false);
+        // The testkit's agents drive straight at constant speed, where the transition model's
+        // constant-velocity base is exact: its loss starts at ~0 and must stay there, else halve.
+        let last = *t.losses.last().unwrap();
         assert!(
-            t.losses.last().unwrap() < &(t.losses[0] * 0.5),
+            last < t.losses[0] * 0.5 || last < 1e-3,
             "transition {:?}",
             t.losses
         );

@@ -63,7 +63,9 @@ impl Planner {
             selector: ModeSelector::new(cfg, dev),
             generator: Generator::new(cfg, dev),
         };
-        init::seeded(p, cfg.training.seed)
+        let mut p = init::seeded(p, cfg.training.seed);
+        p.transition = p.transition.with_zero_residual();
+        p
     }
 
     /// The backbone (PointNets + fusion) the generator encodes its views with: its own, or the

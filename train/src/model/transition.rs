@@ -44,6 +44,24 @@ impl TransitionModel {
         }
     }
 
+    /// The model with the head's output layer zeroed, so that before any training it predicts
+    /// exactly constant velocity and training moves it from there (a randomly initialised output
+    /// layer adds metres of noise at 8 s, which a CPU-scale budget does not train away).
+    pub fn with_zero_residual(mut self) -> Self {
+        fn zero<const D: usize>(t: Tensor<D>) -> Tensor<D> {
+            let z = t.zeros_like();
+            if t.is_require_grad() {
+                z.require_grad()
+            } else {
+                z
+            }
+        }
+        let l2 = &mut self.head.l2;
+        l2.weight = l2.weight.clone().map(zero);
+        l2.bias = l2.bias.take().map(|b| b.map(zero));
+        self
+    }
+
     /// Predicted agent futures [B, N, T, 3] in the anchor frame: constant velocity (the last
     /// history frame's velocity, heading kept) plus the head's residual rotated out of the agent
     /// frame. Residual units grow with the horizon (k m and 0.1 k rad at step k) since the
@@ -145,6 +163,30 @@ mod tests {
         let bt = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
         let pred = crate::tensors::to_vec(m.forward(&bt));
         (pred, batch, cfg)
+    }
+
+    #[test]
+    fn a_fresh_planner_predicts_constant_velocity_agents() {
+        let _g = testkit::rng_lock();
+        let mut cfg = TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.layers = 1;
+        cfg.model.heads = 2;
+        let dev = Device::flex();
+        let planner = crate::model::Planner::new(&cfg, &dev);
+        let batch = testkit::synthetic_batch(&cfg.features, 2, 7);
+        let d = Dims::from_config(&cfg.features);
+        let bt = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        let pred = crate::tensors::to_vec(planner.transition.forward(&bt));
+        let f = &cfg.features;
+        let dims = (f.num_agents, f.history_frames, f.future_steps);
+        let cv = constant_velocity_agents(&batch, dims, f.future_step_s as f32);
+        for (i, (p, c)) in pred.iter().zip(&cv).enumerate() {
+            assert!((p - c).abs() < 1e-4, "value {i}: model {p} vs constant velocity {c}");
+        }
     }
 
     #[test]
