@@ -185,7 +185,10 @@ mod tests {
         let dims = (f.num_agents, f.history_frames, f.future_steps);
         let cv = constant_velocity_agents(&batch, dims, f.future_step_s as f32);
         for (i, (p, c)) in pred.iter().zip(&cv).enumerate() {
-            assert!((p - c).abs() < 1e-4, "value {i}: model {p} vs constant velocity {c}");
+            assert!(
+                (p - c).abs() < 1e-4,
+                "value {i}: model {p} vs constant velocity {c}"
+            );
         }
     }
 
