@@ -44,6 +44,24 @@ impl TransitionModel {
         }
     }
 
+    /// The model with the head's output layer zeroed, so that before any training it predicts
+    /// exactly constant velocity and training moves it from there (a randomly initialised output
+    /// layer adds metres of noise at 8 s, which a CPU-scale budget does not train away).
+    pub fn with_zero_residual(mut self) -> Self {
+        fn zero<const D: usize>(t: Tensor<D>) -> Tensor<D> {
+            let z = t.zeros_like();
+            if t.is_require_grad() {
+                z.require_grad()
+            } else {
+                z
+            }
+        }
+        let l2 = &mut self.head.l2;
+        l2.weight = l2.weight.clone().map(zero);
+        l2.bias = l2.bias.take().map(|b| b.map(zero));
+        self
+    }
+
     /// Predicted agent futures [B, N, T, 3] in the anchor frame: constant velocity (the last
     /// history frame's velocity, heading kept) plus the head's residual rotated out of the agent
     /// frame. Residual units grow with the horizon (k m and 0.1 k rad at step k) since the
@@ -81,15 +99,23 @@ impl TransitionModel {
         Tensor::cat(vec![x, y, dh + h], 3)
     }
 
-    /// L1 on valid future steps: mean over valid (agent, step) of |dx| + |dy| + |dh|.
+    /// L1 on valid future steps: mean over valid (agent, step) of |dx| + |dy| + |dh|, the
+    /// heading error wrapped to [-pi, pi] (oncoming traffic sits at heading +-pi in the anchor
+    /// frame, where an unwrapped difference of a prediction at +pi and a log at -pi is 2 pi).
     pub fn loss(&self, pred: Tensor<4>, bt: &BatchTensors) -> Tensor<1> {
+        let [b, n, t, _] = pred.dims();
         let valid = bt.agents_future_valid.clone();
-        let l1: Tensor<3> = (pred - bt.agents_future.clone())
+        let diff = pred - bt.agents_future.clone();
+        let xy: Tensor<3> = diff
+            .clone()
+            .slice([0..b, 0..n, 0..t, 0..2])
             .abs()
             .sum_dim(3)
             .squeeze_dim(3);
+        let dh = diff.slice([0..b, 0..n, 0..t, 2..3]);
+        let wrapped: Tensor<3> = dh.clone().sin().atan2(dh.cos()).abs().squeeze_dim(3);
         let count = valid.clone().sum().clamp_min(1.0);
-        (l1 * valid).sum() / count
+        ((xy + wrapped) * valid).sum() / count
     }
 }
 
@@ -140,6 +166,33 @@ mod tests {
     }
 
     #[test]
+    fn a_fresh_planner_predicts_constant_velocity_agents() {
+        let _g = testkit::rng_lock();
+        let mut cfg = TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.layers = 1;
+        cfg.model.heads = 2;
+        let dev = Device::flex();
+        let planner = crate::model::Planner::new(&cfg, &dev);
+        let batch = testkit::synthetic_batch(&cfg.features, 2, 7);
+        let d = Dims::from_config(&cfg.features);
+        let bt = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        let pred = crate::tensors::to_vec(planner.transition.forward(&bt));
+        let f = &cfg.features;
+        let dims = (f.num_agents, f.history_frames, f.future_steps);
+        let cv = constant_velocity_agents(&batch, dims, f.future_step_s as f32);
+        for (i, (p, c)) in pred.iter().zip(&cv).enumerate() {
+            assert!(
+                (p - c).abs() < 1e-4,
+                "value {i}: model {p} vs constant velocity {c}"
+            );
+        }
+    }
+
+    #[test]
     fn zero_residual_is_constant_velocity() {
         let (pred, batch, cfg) = model_and_batch(None);
         let f = &cfg.features;
@@ -177,5 +230,33 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn heading_error_of_the_loss_is_wrapped() {
+        let _g = testkit::rng_lock();
+        let mut cfg = TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.layers = 1;
+        cfg.model.heads = 2;
+        let dev = Device::flex();
+        let m = TransitionModel::new(&cfg, &dev);
+        let batch = testkit::synthetic_batch(&cfg.features, 1, 5);
+        let d = Dims::from_config(&cfg.features);
+        let mut bt = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        let (n, t) = (d.n, d.t);
+        // Logged: every agent at the origin heading -3.1 rad at every step, all valid; the
+        // prediction at (1, -2) heading +3.1 rad: 3 m off, 2 pi - 6.2 = 0.0832 rad off.
+        let gt: Vec<f32> = (0..n * t).flat_map(|_| [0.0, 0.0, -3.1]).collect();
+        bt.agents_future = Tensor::from_data(TensorData::new(gt, [1, n, t, 3]), &dev);
+        bt.agents_future_valid = Tensor::ones([1, n, t], &dev);
+        let p: Vec<f32> = (0..n * t).flat_map(|_| [1.0, -2.0, 3.1]).collect();
+        let pred = Tensor::<4>::from_data(TensorData::new(p, [1, n, t, 3]), &dev);
+        let l = crate::tensors::scalar(m.loss(pred, &bt));
+        let want = 3.0 + (std::f32::consts::TAU - 6.2);
+        assert!((l - want).abs() < 1e-4, "loss {l}, want {want}");
     }
 }
