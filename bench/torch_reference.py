@@ -747,12 +747,16 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--d-model", type=int, default=256, help="width D (small.yaml: 64)")
+    ap.add_argument("--layers", type=int, default=3, help="Transformer layers (small.yaml: 1)")
+    ap.add_argument("--heads", type=int, default=8, help="attention heads (small.yaml: 4)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--params-only", action="store_true")
     ap.add_argument("--flops", action="store_true", help="also count FLOPs of one IL step")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     c = Cfg()
+    c.d, c.layers, c.heads = a.d_model, a.layers, a.heads
     p = Planner(c)
     parts = {k: count(getattr(p, k)) for k in ("transition", "selector", "generator")}
     total = count(p)
@@ -779,8 +783,8 @@ def main():
         if not a.params_only:
             if "il_gflop_per_sample" in out:
                 print(f"torch IL GFLOP per sample (forward + backward): {out['il_gflop_per_sample']:.2f}")
-            print(f"torch IL (samples/s, D=256, batch {a.batch}) {out['il_samples_per_s']:10.2f}")
-            print(f"torch RL (samples/s, D=256, batch {a.batch}) {out['rl_samples_per_s']:10.2f}")
+            print(f"torch IL (samples/s, D={c.d}, batch {a.batch}) {out['il_samples_per_s']:10.2f}")
+            print(f"torch RL (samples/s, D={c.d}, batch {a.batch}) {out['rl_samples_per_s']:10.2f}")
         print(f"torch peak RSS {out['peak_rss_bytes'] / 2**30:.2f} GiB")
 
 

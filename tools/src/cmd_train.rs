@@ -296,11 +296,19 @@ fn train_stage(
 /// With `cache` (a built cache), also runs a few real IL steps of the same model fed by the
 /// streaming loader and reports the loader's share of step time as measured inside the loop.
 pub fn bench_train(json: bool, cache: Option<&Path>) -> Result<()> {
-    let text = std::fs::read_to_string("configs/train/default.yaml")
-        .context("reading configs/train/default.yaml (run from the repository root)")?;
-    let mut cfg = TrainConfig::from_yaml(&text, "configs/train/default.yaml")?;
-    cfg.training.batch_size = 64;
-    let batch = carp_train::testkit::synthetic_batch(&cfg.features, 64, 1);
+    // CARP_BENCH_TRAIN_CONFIG picks another model config (e.g. configs/train/small.yaml); the
+    // batch stays 64 unless CARP_BENCH_TRAIN_BATCH says otherwise.
+    let path = std::env::var("CARP_BENCH_TRAIN_CONFIG")
+        .unwrap_or_else(|_| "configs/train/default.yaml".into());
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("reading {path} (run from the repository root)"))?;
+    let mut cfg = TrainConfig::from_yaml(&text, &path)?;
+    let bsz = std::env::var("CARP_BENCH_TRAIN_BATCH")
+        .ok()
+        .and_then(|s| s.parse::<usize>().ok())
+        .unwrap_or(64);
+    cfg.training.batch_size = bsz;
+    let batch = carp_train::testkit::synthetic_batch(&cfg.features, bsz, 1);
     let device = select(DeviceChoice::Cpu)?;
     // Timed steps per stage (after one warm-up); CARP_BENCH_TRAIN_STEPS overrides the 3.
     let steps = std::env::var("CARP_BENCH_TRAIN_STEPS")
@@ -314,32 +322,56 @@ pub fn bench_train(json: bool, cache: Option<&Path>) -> Result<()> {
     if json {
         println!(
             "{}",
-            serde_json::json!({"metric": "train parameters (D=256, 3 layers)", "value": params, "unit": "parameters"})
+            serde_json::json!({"metric": format!("train parameters (D={}, {} layers)", cfg.model.d_model, cfg.model.layers), "value": params, "unit": "parameters"})
         );
     } else {
         println!(
             "{:<46} {params:>10} parameters",
-            "train parameters (D=256, 3 layers)"
+            format!(
+                "train parameters (D={}, {} layers)",
+                cfg.model.d_model, cfg.model.layers
+            )
         );
     }
-    let (il, rl) = carp_train::run::bench_throughput(
-        &cfg,
-        &batch,
-        steps,
-        &device,
-        &carp_train::testkit::drivable,
-    )?;
-    for (name, v) in [
-        ("train IL (samples/s, D=256, batch 64, flex)", il),
-        ("train RL (samples/s, D=256, batch 64, flex)", rl),
-    ] {
+    let (d, layers) = (cfg.model.d_model, cfg.model.layers);
+    // CARP_BENCH_TRAIN_STAGE=il or rl runs one stage only (its peak RSS then is its own: memory
+    // freed by an earlier stage stays with the allocator and counts toward the next one's).
+    let only = std::env::var("CARP_BENCH_TRAIN_STAGE").unwrap_or_default();
+    let stages: Vec<Stage> = [Stage::Il, Stage::Rl]
+        .into_iter()
+        .filter(|s| match only.as_str() {
+            "il" => *s == Stage::Il,
+            "rl" => *s == Stage::Rl,
+            _ => true,
+        })
+        .collect();
+    for stage in stages {
+        // Peak RSS since the stage began (the counter is reset before it).
+        crate::bench::reset_peak_rss();
+        let v = carp_train::run::bench_stage(
+            &cfg,
+            stage,
+            &batch,
+            steps,
+            &device,
+            &carp_train::testkit::drivable,
+        )?;
+        let rss = crate::bench::peak_rss_bytes() as f64 / (1u64 << 30) as f64;
+        let s = if stage == Stage::Il { "IL" } else { "RL" };
+        let name = format!("train {s} (samples/s, D={d}, {layers} layers, batch {bsz}, flex)");
+        let rss_name = format!("train {s} peak RSS (GiB)");
         if json {
             println!(
                 "{}",
                 serde_json::json!({"metric": name, "value": v, "unit": "samples/s"})
             );
+            println!(
+                "{}",
+                serde_json::json!({"metric": rss_name, "value": rss, "unit": "GiB"})
+            );
         } else {
-            println!("{name:<46} {v:>10.1} samples/s   target (GPU) >= 1632 RL");
+            println!("{name:<46} {v:>10.2} samples/s   target (GPU) >= 1632 RL");
+            println!("{rss_name:<46} {rss:>10.2} GiB");
         }
     }
     let Some(cache) = cache else {

@@ -129,26 +129,55 @@ pub fn collect(
     }
 }
 
-/// The PPO generator loss of pi (autodiff planner) on the collected experience.
+/// Steps of the PPO update evaluated (and backpropagated) together: about `PPO_CHUNK_VIEWS`
+/// views per chunk, so the autodiff graph alive at once is that of a few steps, not of all
+/// B x T' views (peak memory), while each chunk stays large enough for efficient matmuls.
+pub const PPO_CHUNK_VIEWS: usize = 128;
+
+/// Step ranges of the PPO update for a batch of `b` samples and `steps` rollout steps.
+pub fn ppo_chunks(b: usize, steps: usize) -> Vec<std::ops::Range<usize>> {
+    let per = (PPO_CHUNK_VIEWS / b.max(1)).max(1);
+    (0..steps)
+        .step_by(per)
+        .map(|t| t..(t + per).min(steps))
+        .collect()
+}
+
+/// Host values of a PPO (partial) loss: policy, value and entropy terms, each already divided by
+/// the count over all steps, so the parts of a partition of the steps add up to the whole.
+pub type PpoParts = [f32; 3];
+
+/// The PPO generator loss of pi (autodiff planner) on the collected experience's steps `range`
+/// (`0..T'` gives the whole loss). Each term is a sum over the range's views divided by the
+/// view count of all steps, so the losses of the chunks of [`ppo_chunks`] add up to the loss of
+/// all steps at once and their gradients may be accumulated chunk by chunk.
 pub fn ppo_loss(
     planner: &Planner,
     bt: &BatchTensors,
     exp: &Experience,
     cfg: &TrainConfig,
-) -> (Tensor<1>, LossValues) {
+    range: std::ops::Range<usize>,
+) -> (Tensor<1>, PpoParts) {
     let dev = bt.routes.device();
     let steps = exp.views.len();
     let b = bt.size;
-    let x = b * steps;
+    let total = (b * steps).max(1) as f64;
+    let x = b * range.len();
     // Step-major order x = t * B + s, as ViewState::cat lays the views out.
-    let views = ViewState::cat(exp.views.iter().map(|v| view_to_device(v, &dev)).collect());
+    let views = ViewState::cat(
+        exp.views[range.clone()]
+            .iter()
+            .map(|v| view_to_device(v, &dev))
+            .collect(),
+    );
     let perm = |v: &[f32], w: usize| -> Vec<f32> {
-        (0..steps)
+        range
+            .clone()
             .flat_map(|t| (0..b).flat_map(move |s| (0..w).map(move |c| (s, t, c))))
             .map(|(s, t, c)| v[(s * steps + t) * w + c])
             .collect()
     };
-    let rep = |v: &[f32]| -> Vec<f32> { (0..steps).flat_map(|_| v.iter().copied()).collect() };
+    let rep = |v: &[f32]| -> Vec<f32> { range.clone().flat_map(|_| v.iter().copied()).collect() };
     let up1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [x]), &dev);
     let actions = Tensor::<2>::from_data(TensorData::new(perm(&exp.actions, 3), [x, 3]), &dev);
     let scene = IvmScene::new(bt);
@@ -162,24 +191,129 @@ pub fn ppo_loss(
         up1(rep(&exp.spec.hist_keep)),
     );
     let lp_new = log_prob(actions, o.mean, o.log_std.clone());
+    let share = (x as f64 / total) as f32;
     let policy = clipped_policy_loss(
         lp_new,
         up1(perm(&exp.logp_old, 1)),
         up1(perm(&exp.adv, 1)),
         cfg.ppo.clip as f32,
-    );
-    let value = (o.value - up1(perm(&exp.ret, 1))).powi_scalar(2).mean();
-    let ent = entropy(o.log_std).mean();
-    let vals = vec![
-        ("ppo_policy", scalar(policy.clone())),
-        ("ppo_value", scalar(value.clone())),
-        ("ppo_entropy", scalar(ent.clone())),
+    )
+    .mul_scalar(share);
+    let value = (o.value - up1(perm(&exp.ret, 1)))
+        .powi_scalar(2)
+        .mean()
+        .mul_scalar(share);
+    let ent = entropy(o.log_std).mean().mul_scalar(share);
+    let parts = [
+        scalar(policy.clone()),
+        scalar(value.clone()),
+        scalar(ent.clone()),
+    ];
+    let loss = policy.mul_scalar(cfg.ppo.policy_weight) + value.mul_scalar(cfg.ppo.value_weight)
+        - ent.mul_scalar(cfg.ppo.entropy_weight);
+    (loss, parts)
+}
+
+/// Named loss values of a PPO update from the summed parts of its chunks.
+pub fn ppo_values(parts: PpoParts, exp: &Experience) -> LossValues {
+    vec![
+        ("ppo_policy", parts[0]),
+        ("ppo_value", parts[1]),
+        ("ppo_entropy", parts[2]),
         (
             "reward_mean",
             exp.reward.iter().sum::<f32>() / exp.reward.len().max(1) as f32,
         ),
-    ];
-    let loss = policy.mul_scalar(cfg.ppo.policy_weight) + value.mul_scalar(cfg.ppo.value_weight)
-        - ent.mul_scalar(cfg.ppo.entropy_weight);
-    (loss, vals)
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::il::frozen_predictions;
+    use crate::testkit;
+    use burn::module::Module;
+    use burn::optim::{GradientsAccumulator, GradientsParams};
+    use burn::tensor::Device;
+
+    #[test]
+    fn chunks_partition_the_steps() {
+        assert_eq!(ppo_chunks(64, 8), vec![0..2, 2..4, 4..6, 6..8]);
+        assert_eq!(ppo_chunks(200, 3), vec![0..1, 1..2, 2..3]);
+        assert_eq!(ppo_chunks(4, 8), vec![0..8]);
+        assert_eq!(ppo_chunks(50, 5), vec![0..2, 2..4, 4..5]);
+    }
+
+    /// The PPO loss summed over chunks of steps, and the accumulated gradients of the chunks,
+    /// equal the loss and gradient of all steps at once (what the trainer did before chunking).
+    #[test]
+    fn chunked_ppo_loss_and_gradients_equal_the_whole() {
+        let _g = testkit::rng_lock();
+        let mut cfg = TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.layers = 1;
+        cfg.model.heads = 2;
+        cfg.model.dropout = 0.0;
+        cfg.ablation.horizon = 4;
+        let dev = Device::flex();
+        let dev_ad = dev.clone().autodiff();
+        dev_ad.seed(4);
+        let planner = Planner::new(&cfg, &dev_ad);
+        let old = planner.valid();
+        let d = Dims::from_config(&cfg.features);
+        let batch = testkit::synthetic_batch(&cfg.features, 3, 5);
+        let bt = BatchTensors::from_batch(&batch, &d, &dev_ad).unwrap();
+        let bt_plain = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        let mut rng = Rng::new(3);
+        let drop = DropoutDraw::draw(&cfg, batch.size, d.l, &mut rng, true);
+        let (pred, host) = frozen_predictions(&planner, &bt_plain, &dev);
+        let exp = collect(
+            &old,
+            &bt_plain,
+            &batch,
+            &pred,
+            &host,
+            &cfg,
+            &drop,
+            &mut rng,
+            &testkit::drivable,
+        );
+        let (whole, whole_parts) = ppo_loss(&planner, &bt, &exp, &cfg, 0..4);
+        let whole_v = scalar(whole.clone());
+        let g_whole = GradientsParams::from_grads(whole.backward(), &planner);
+        let mut acc = GradientsAccumulator::<Planner>::new();
+        let (mut sum_v, mut sum_parts) = (0.0f32, [0.0f32; 3]);
+        for r in [0..1, 1..3, 3..4] {
+            let (l, p) = ppo_loss(&planner, &bt, &exp, &cfg, r);
+            sum_v += scalar(l.clone());
+            sum_parts.iter_mut().zip(p).for_each(|(a, v)| *a += v);
+            acc.accumulate(
+                &planner,
+                GradientsParams::from_grads(l.backward(), &planner),
+            );
+        }
+        let g_sum = acc.grads();
+        let close = |a: f32, b: f32| (a - b).abs() <= 1e-5 * a.abs().max(b.abs()) + 1e-6;
+        assert!(close(whole_v, sum_v), "{whole_v} vs {sum_v}");
+        for (a, b) in whole_parts.iter().zip(&sum_parts) {
+            assert!(close(*a, *b), "{whole_parts:?} vs {sum_parts:?}");
+        }
+        // Gradients of a generator weight and of a policy-head weight agree element by element.
+        for id in [
+            planner.generator.mode_proj.weight.id,
+            planner.generator.backbone.enc.lane.l1_weight_id(),
+        ] {
+            let a = to_vec(g_whole.get::<2>(id).expect("whole gradient"));
+            let b = to_vec(g_sum.get::<2>(id).expect("chunk gradient"));
+            assert_eq!(a.len(), b.len());
+            let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            assert!(scale > 0.0, "no gradient reached the weight");
+            for (x, y) in a.iter().zip(&b) {
+                assert!((x - y).abs() <= 1e-4 * scale, "{x} vs {y}");
+            }
+        }
+    }
 }

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use burn::module::Module;
 use burn::optim::grad_clipping::GradientClippingConfig;
-use burn::optim::{AdamWConfig, GradientsParams};
+use burn::optim::{AdamWConfig, GradientsAccumulator, GradientsParams};
 use burn::tensor::{Device, Tensor};
 use carp_cache::{Batch, Dims};
 
@@ -20,7 +20,7 @@ use crate::il::{
 use crate::metrics::{MetricRecord, MetricsLog};
 use crate::model::Planner;
 use crate::rewards::DrivableFn;
-use crate::rl::{collect, ppo_loss};
+use crate::rl::{collect, ppo_chunks, ppo_loss, ppo_values};
 use crate::rng::Rng;
 use crate::schedule::ReduceOnPlateau;
 use crate::tensors::{BatchTensors, check_batch, scalar};
@@ -103,9 +103,37 @@ fn stage_name(s: Stage) -> &'static str {
     }
 }
 
-/// One training step's loss on the autodiff planner.
+/// The autodiff device of training on `dev`. `CARP_GRAD_CHECKPOINTING=1` turns on burn's
+/// balanced gradient checkpointing (memory-bound activations recomputed in the backward pass
+/// instead of kept; experiment switch for the speed/memory trade-off).
+pub fn autodiff_device(dev: &Device) -> Device {
+    let ad = dev.clone().autodiff();
+    if std::env::var("CARP_GRAD_CHECKPOINTING").as_deref() == Ok("1") {
+        ad.gradient_checkpointing()
+    } else {
+        ad
+    }
+}
+
+/// Gradients of one loss part, accumulated into `acc`; returns the part's host value. The
+/// part's autodiff graph is freed here, before the next part is built.
+fn backprop(acc: &mut GradientsAccumulator<Planner>, planner: &Planner, loss: Tensor<1>) -> f32 {
+    let v = scalar(loss.clone());
+    acc.accumulate(
+        planner,
+        GradientsParams::from_grads(loss.backward(), planner),
+    );
+    v
+}
+
+/// One training step on the autodiff planner: its gradients, total loss and named loss values.
+///
+/// The stage loss is a sum of parts (selector; IL generator, or PPO over chunks of the rollout's
+/// steps, see [`crate::rl::ppo_chunks`]), each backpropagated on its own with the gradients
+/// accumulated, so only one part's autodiff graph is alive at a time (peak memory). The sum of
+/// the gradients is the gradient of the sum, so the update is that of the whole loss.
 #[allow(clippy::too_many_arguments)]
-fn step_loss(
+fn step_grads(
     planner: &Planner,
     old: &Planner,
     batch: &Batch,
@@ -114,18 +142,24 @@ fn step_loss(
     dev_ad: &Device,
     rng: &mut Rng,
     drivable: DrivableFn<'_>,
-) -> Result<(Tensor<1>, LossValues)> {
+) -> Result<(GradientsParams, f32, LossValues)> {
     let d = Dims::from_config(&cfg.features);
     let bt = BatchTensors::from_batch(batch, &d, dev_ad)?;
+    let mut acc = GradientsAccumulator::<Planner>::new();
     if cfg.training.stage == Stage::Transition {
-        return Ok(transition_loss(planner, &bt));
+        let (loss, vals) = transition_loss(planner, &bt);
+        let total = backprop(&mut acc, planner, loss);
+        return Ok((acc.grads(), total, vals));
     }
     let drop = DropoutDraw::draw(cfg, batch.size, d.l, rng, true);
     let bt_plain = BatchTensors::from_batch(batch, &d, dev)?;
     let (pred_ad, pred_host) = frozen_predictions(planner, &bt_plain, dev_ad);
     let (sel, mut vals) = selector_loss(planner, &bt, cfg, &drop);
-    let (gen_, gvals) = if cfg.training.stage == Stage::Il {
-        il_generator_loss(planner, &bt, &pred_ad, cfg, &drop)
+    let mut total = backprop(&mut acc, planner, sel);
+    if cfg.training.stage == Stage::Il {
+        let (gen_, gvals) = il_generator_loss(planner, &bt, &pred_ad, cfg, &drop);
+        total += backprop(&mut acc, planner, gen_);
+        vals.extend(gvals);
     } else {
         let pred_plain = Tensor::from_data(
             burn::tensor::TensorData::new(pred_host.clone(), pred_ad.dims()),
@@ -142,10 +176,15 @@ fn step_loss(
             rng,
             drivable,
         );
-        ppo_loss(planner, &bt, &exp, cfg)
-    };
-    vals.extend(gvals);
-    Ok((sel + gen_, vals))
+        let mut parts = [0.0f32; 3];
+        for range in ppo_chunks(batch.size, exp.views.len()) {
+            let (loss, p) = ppo_loss(planner, &bt, &exp, cfg, range);
+            total += backprop(&mut acc, planner, loss);
+            parts.iter_mut().zip(p).for_each(|(a, v)| *a += v);
+        }
+        vals.extend(ppo_values(parts, &exp));
+    }
+    Ok((acc.grads(), total, vals))
 }
 
 /// Validation loss of the stage (no dropout, means for the generator).
@@ -190,7 +229,7 @@ where
     })?;
     let dims = Dims::from_config(&cfg.features);
     let dev = opts.device.clone().without_autodiff();
-    let dev_ad = dev.clone().autodiff();
+    let dev_ad = autodiff_device(&dev);
     let run = &opts.out_dir;
     std::fs::create_dir_all(run).map_err(|e| TrainError::io(run, e))?;
     std::fs::write(run.join("config.yaml"), cfg.to_yaml())
@@ -267,7 +306,7 @@ where
             {
                 old = planner.valid();
             }
-            let (loss, vals) = step_loss(
+            let (grads, lv, vals) = step_grads(
                 &planner,
                 &old,
                 &batch,
@@ -277,14 +316,12 @@ where
                 &mut state.rng,
                 opts.drivable,
             )?;
-            let lv = scalar(loss.clone());
             if !lv.is_finite() {
                 return Err(TrainError::NonFinite {
                     what: "loss".into(),
                     step: state.step,
                 });
             }
-            let grads = GradientsParams::from_grads(loss.backward(), &planner);
             planner = optim.step(state.schedule.lr, planner, grads);
             state.step += 1;
             state.batch_in_epoch = i + 1;
@@ -394,7 +431,7 @@ pub fn bench_stage(
     let dims = Dims::from_config(&cfg.features);
     check_batch(batch, &dims)?;
     let dev = device.clone().without_autodiff();
-    let dev_ad = dev.clone().autodiff();
+    let dev_ad = autodiff_device(&dev);
     dev_ad.seed(cfg.training.seed);
     let mut c = cfg.clone();
     c.training.stage = stage;
@@ -403,8 +440,8 @@ pub fn bench_stage(
     let mut rng = Rng::new(c.training.seed);
     let old = planner.valid();
     let mut run_step = |planner: Planner| -> Result<Planner> {
-        let (loss, _) = step_loss(&planner, &old, batch, &c, &dev, &dev_ad, &mut rng, drivable)?;
-        let grads = GradientsParams::from_grads(loss.backward(), &planner);
+        let (grads, _, _) =
+            step_grads(&planner, &old, batch, &c, &dev, &dev_ad, &mut rng, drivable)?;
         let p = optim.step(c.training.lr, planner, grads);
         let _ = dev.sync();
         Ok(p)
@@ -431,7 +468,7 @@ pub fn first_losses(
 ) -> Result<Vec<f32>> {
     let dims = Dims::from_config(&cfg.features);
     let dev = device.clone().without_autodiff();
-    let dev_ad = dev.clone().autodiff();
+    let dev_ad = autodiff_device(&dev);
     dev_ad.seed(cfg.training.seed);
     let mut c = cfg.clone();
     c.training.stage = stage;
@@ -443,9 +480,9 @@ pub fn first_losses(
     let mut out = Vec::with_capacity(batches.len());
     for batch in batches {
         check_batch(batch, &dims)?;
-        let (loss, _) = step_loss(&planner, &old, batch, &c, &dev, &dev_ad, &mut rng, drivable)?;
-        out.push(scalar(loss.clone()));
-        let grads = GradientsParams::from_grads(loss.backward(), &planner);
+        let (grads, loss, _) =
+            step_grads(&planner, &old, batch, &c, &dev, &dev_ad, &mut rng, drivable)?;
+        out.push(loss);
         planner = optim.step(c.training.lr, planner, grads);
     }
     Ok(out)

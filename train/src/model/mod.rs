@@ -37,9 +37,17 @@ impl Mlp {
         }
     }
 
-    /// Applies the MLP on the last dim.
+    /// Applies the MLP on the last dim (on the rows flattened to 2-D, so each layer is one
+    /// matmul rather than a batched one per leading index).
     pub fn forward<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
-        self.l2.forward(self.act.forward(self.l1.forward(x)))
+        let mut dims = x.dims();
+        let f = dims[D - 1];
+        let rows = dims.iter().product::<usize>() / f.max(1);
+        let y: Tensor<2> = self
+            .l2
+            .forward(self.act.forward(self.l1.forward(x.reshape([rows, f]))));
+        dims[D - 1] = y.dims()[1];
+        y.reshape(dims)
     }
 }
 

@@ -24,14 +24,26 @@ impl PointNet {
         }
     }
 
+    /// Parameter id of the first layer's weight (tests compare its gradients).
+    pub fn l1_weight_id(&self) -> burn::module::ParamId {
+        self.l1.weight.id
+    }
+
     /// `x` [B, E, P, F], `valid` [B, E, P] (1 = valid) -> features [B, E, D] (zero for elements
     /// without any valid point) and element validity [B, E].
     pub fn forward(&self, x: Tensor<4>, valid: Tensor<3>) -> (Tensor<3>, Tensor<2>) {
-        let [b, e, _, _] = x.dims();
-        let h = self
-            .l2
-            .forward(self.act.forward(self.norm.forward(self.l1.forward(x))));
-        let d = h.dims()[3];
+        let [b, e, p, f] = x.dims();
+        // The per-point MLP on the points flattened to rows: one [B E P, F] x [F, D] matmul per
+        // layer instead of B E small batched ones (burn keeps a 4-D linear batched when the
+        // rows per batch are few, repacking the weight for every batch).
+        let h: Tensor<2> = self.l2.forward(
+            self.act.forward(
+                self.norm
+                    .forward(self.l1.forward(x.reshape([b * e * p, f]))),
+            ),
+        );
+        let d = h.dims()[1];
+        let h: Tensor<4> = h.reshape([b, e, p, d]);
         let pen = (valid.clone() - 1.0).mul_scalar(1e9).unsqueeze_dim::<4>(3);
         let pooled: Tensor<3> = (h + pen).max_dim(2).reshape([b, e, d]);
         let elem: Tensor<2> = valid.max_dim(2).reshape([b, e]);
