@@ -108,6 +108,19 @@ pub fn frozen_predictions(
     )
 }
 
+/// Samples of the IL rollout run (and backpropagated) together: the autodiff graph of a
+/// T'-step rollout is kept whole until its backward pass, so the batch is rolled out in chunks of
+/// this many samples to bound peak memory; each chunk still gives matmuls of thousands of rows.
+pub const IL_CHUNK_SAMPLES: usize = 16;
+
+/// Sample ranges of the IL generator loss for a batch of `b` samples.
+pub fn il_chunks(b: usize) -> Vec<std::ops::Range<usize>> {
+    (0..b)
+        .step_by(IL_CHUNK_SAMPLES)
+        .map(|s| s..(s + IL_CHUNK_SAMPLES).min(b))
+        .collect()
+}
+
 /// IL generator loss: L1 (x, y, heading) of the mean rollout of the positive mode vs the expert,
 /// over valid steps of the horizon.
 pub fn il_generator_loss(
@@ -117,10 +130,31 @@ pub fn il_generator_loss(
     cfg: &TrainConfig,
     drop: &DropoutDraw,
 ) -> (Tensor<1>, LossValues) {
+    let (loss, v) = il_generator_loss_part(planner, bt, pred, cfg, drop, 0..bt.size);
+    (loss, vec![("generator_l1", v)])
+}
+
+/// The IL generator loss restricted to the rollouts of `samples`, normalised by the valid-step
+/// count of the whole batch, so the parts of a partition of the samples add up to
+/// [`il_generator_loss`] (each sample's rollout is independent of the others'). Returns the
+/// weighted loss and its unweighted host value.
+pub fn il_generator_loss_part(
+    planner: &Planner,
+    bt: &BatchTensors,
+    pred: &Tensor<4>,
+    cfg: &TrainConfig,
+    drop: &DropoutDraw,
+    samples: std::ops::Range<usize>,
+) -> (Tensor<1>, f32) {
     let l = cfg.features.num_routes;
     let mut spec = ViewSpec::positive(bt, cfg.features.num_lon_modes);
-    spec.route_keep = drop.positive_route_keep(bt, l);
-    spec.hist_keep = drop.hist_keep.clone();
+    let keep = drop.positive_route_keep(bt, l);
+    let r = samples.clone();
+    spec.batch_idx = spec.batch_idx[r.clone()].to_vec();
+    spec.route_idx = spec.route_idx[r.clone()].to_vec();
+    spec.lon = spec.lon[r.clone()].to_vec();
+    spec.route_keep = keep[r.clone()].to_vec();
+    spec.hist_keep = drop.hist_keep[r.clone()].to_vec();
     let steps = cfg.ablation.horizon;
     let enc = planner.generator_backbone(cfg.ablation.backbone_sharing);
     let ro = rollout(
@@ -135,15 +169,86 @@ pub fn il_generator_loss(
     );
     let traj = ro.trajectory();
     let b = bt.size;
-    let t = bt.ego_future.dims()[1];
-    let gt = bt.ego_future.clone().slice([0..b, 0..steps, 0..3]);
-    let valid = bt.ego_future_valid.clone().slice([0..b, 0..steps]);
-    let _ = t;
-    let l1: Tensor<2> = (traj - gt).abs().sum_dim(2).reshape([b, steps]);
-    let loss = (l1 * valid.clone()).sum() / valid.sum().clamp_min(1.0);
+    let x = r.len();
+    let gt = bt.ego_future.clone().slice([r.clone(), 0..steps, 0..3]);
+    let valid_all = bt.ego_future_valid.clone().slice([0..b, 0..steps]);
+    let valid = valid_all.clone().slice([r, 0..steps]);
+    let l1: Tensor<2> = (traj - gt).abs().sum_dim(2).reshape([x, steps]);
+    let loss = (l1 * valid).sum() / valid_all.sum().clamp_min(1.0);
     let v = scalar(loss.clone());
-    (
-        loss.mul_scalar(cfg.training.il_weight),
-        vec![("generator_l1", v)],
-    )
+    (loss.mul_scalar(cfg.training.il_weight), v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testkit;
+    use burn::optim::{GradientsAccumulator, GradientsParams};
+    use carp_cache::Dims;
+
+    #[test]
+    fn il_chunks_partition_the_batch() {
+        assert_eq!(il_chunks(64), vec![0..16, 16..32, 32..48, 48..64]);
+        assert_eq!(il_chunks(40), vec![0..16, 16..32, 32..40]);
+        assert_eq!(il_chunks(5), vec![0..5]);
+    }
+
+    /// The IL generator loss summed over sample chunks, and the accumulated gradients of the
+    /// chunks, equal the loss and gradient of the whole batch at once.
+    #[test]
+    fn chunked_il_loss_and_gradients_equal_the_whole() {
+        let _g = testkit::rng_lock();
+        let mut cfg = TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.layers = 1;
+        cfg.model.heads = 2;
+        cfg.model.dropout = 0.0;
+        cfg.ablation.horizon = 4;
+        cfg.ablation.mode_dropout_prob = 0.5;
+        let dev = Device::flex();
+        let dev_ad = dev.clone().autodiff();
+        dev_ad.seed(9);
+        let planner = Planner::new(&cfg, &dev_ad);
+        let d = Dims::from_config(&cfg.features);
+        let batch = testkit::synthetic_batch(&cfg.features, 3, 8);
+        let bt = BatchTensors::from_batch(&batch, &d, &dev_ad).unwrap();
+        let bt_plain = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        let mut rng = Rng::new(2);
+        let drop = DropoutDraw::draw(&cfg, batch.size, d.l, &mut rng, true);
+        let (pred, _) = frozen_predictions(&planner, &bt_plain, &dev_ad);
+        let (whole, vals) = il_generator_loss(&planner, &bt, &pred, &cfg, &drop);
+        let whole_v = scalar(whole.clone());
+        assert_eq!(vals[0].1 * cfg.training.il_weight as f32, whole_v);
+        let g_whole = GradientsParams::from_grads(whole.backward(), &planner);
+        let mut acc = GradientsAccumulator::<Planner>::new();
+        let mut sum_v = 0.0f32;
+        for r in [0..1, 1..3] {
+            let (l, _) = il_generator_loss_part(&planner, &bt, &pred, &cfg, &drop, r);
+            sum_v += scalar(l.clone());
+            acc.accumulate(
+                &planner,
+                GradientsParams::from_grads(l.backward(), &planner),
+            );
+        }
+        let g_sum = acc.grads();
+        assert!(
+            (whole_v - sum_v).abs() <= 1e-5 * whole_v.abs() + 1e-6,
+            "{whole_v} vs {sum_v}"
+        );
+        for id in [
+            planner.generator.mode_proj.weight.id,
+            planner.generator.backbone.enc.lane.l1_weight_id(),
+        ] {
+            let a = crate::tensors::to_vec(g_whole.get::<2>(id).expect("whole gradient"));
+            let b = crate::tensors::to_vec(g_sum.get::<2>(id).expect("chunk gradient"));
+            let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            assert!(scale > 0.0, "no gradient reached the weight");
+            for (x, y) in a.iter().zip(&b) {
+                assert!((x - y).abs() <= 1e-4 * scale, "{x} vs {y}");
+            }
+        }
+    }
 }

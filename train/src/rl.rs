@@ -132,7 +132,7 @@ pub fn collect(
 /// Steps of the PPO update evaluated (and backpropagated) together: about `PPO_CHUNK_VIEWS`
 /// views per chunk, so the autodiff graph alive at once is that of a few steps, not of all
 /// B x T' views (peak memory), while each chunk stays large enough for efficient matmuls.
-pub const PPO_CHUNK_VIEWS: usize = 128;
+pub const PPO_CHUNK_VIEWS: usize = 64;
 
 /// Step ranges of the PPO update for a batch of `b` samples and `steps` rollout steps.
 pub fn ppo_chunks(b: usize, steps: usize) -> Vec<std::ops::Range<usize>> {
@@ -238,10 +238,10 @@ mod tests {
 
     #[test]
     fn chunks_partition_the_steps() {
-        assert_eq!(ppo_chunks(64, 8), vec![0..2, 2..4, 4..6, 6..8]);
+        assert_eq!(ppo_chunks(32, 8), vec![0..2, 2..4, 4..6, 6..8]);
         assert_eq!(ppo_chunks(200, 3), vec![0..1, 1..2, 2..3]);
         assert_eq!(ppo_chunks(4, 8), vec![0..8]);
-        assert_eq!(ppo_chunks(50, 5), vec![0..2, 2..4, 4..5]);
+        assert_eq!(ppo_chunks(25, 5), vec![0..2, 2..4, 4..5]);
     }
 
     /// The PPO loss summed over chunks of steps, and the accumulated gradients of the chunks,

@@ -15,7 +15,8 @@ use crate::checkpoint::{self, Optimizer, TrainState};
 use crate::config::{Stage, TrainConfig};
 use crate::error::{Result, TrainError};
 use crate::il::{
-    DropoutDraw, LossValues, frozen_predictions, il_generator_loss, selector_loss, transition_loss,
+    DropoutDraw, LossValues, frozen_predictions, il_chunks, il_generator_loss,
+    il_generator_loss_part, selector_loss, transition_loss,
 };
 use crate::metrics::{MetricRecord, MetricsLog};
 use crate::model::Planner;
@@ -157,9 +158,13 @@ fn step_grads(
     let (sel, mut vals) = selector_loss(planner, &bt, cfg, &drop);
     let mut total = backprop(&mut acc, planner, sel);
     if cfg.training.stage == Stage::Il {
-        let (gen_, gvals) = il_generator_loss(planner, &bt, &pred_ad, cfg, &drop);
-        total += backprop(&mut acc, planner, gen_);
-        vals.extend(gvals);
+        let mut l1 = 0.0f32;
+        for samples in il_chunks(batch.size) {
+            let (gen_, v) = il_generator_loss_part(planner, &bt, &pred_ad, cfg, &drop, samples);
+            total += backprop(&mut acc, planner, gen_);
+            l1 += v;
+        }
+        vals.push(("generator_l1", l1));
     } else {
         let pred_plain = Tensor::from_data(
             burn::tensor::TensorData::new(pred_host.clone(), pred_ad.dims()),
