@@ -108,17 +108,16 @@ pub fn frozen_predictions(
     )
 }
 
-/// Samples of the IL rollout run (and backpropagated) together: the autodiff graph of a
-/// T'-step rollout is kept whole until its backward pass, so the batch is rolled out in chunks of
-/// this many samples to bound peak memory; each chunk still gives matmuls of thousands of rows.
-pub const IL_CHUNK_SAMPLES: usize = 16;
+/// Budget of the IL rollout chunks, samples x model width: the autodiff graph of a T'-step
+/// rollout is kept whole until its backward pass, so the batch is rolled out in chunks of
+/// `IL_CHUNK_BUDGET / d_model` samples (16 at D = 256) to bound peak memory, while a narrow
+/// model (whose steps are op-overhead bound, not memory bound) keeps bigger chunks.
+pub const IL_CHUNK_BUDGET: usize = 16 * 256;
 
-/// Sample ranges of the IL generator loss for a batch of `b` samples.
-pub fn il_chunks(b: usize) -> Vec<std::ops::Range<usize>> {
-    (0..b)
-        .step_by(IL_CHUNK_SAMPLES)
-        .map(|s| s..(s + IL_CHUNK_SAMPLES).min(b))
-        .collect()
+/// Sample ranges of the IL generator loss for a batch of `b` samples at width `d_model`.
+pub fn il_chunks(b: usize, d_model: usize) -> Vec<std::ops::Range<usize>> {
+    let per = (IL_CHUNK_BUDGET / d_model.max(1)).max(1);
+    (0..b).step_by(per).map(|s| s..(s + per).min(b)).collect()
 }
 
 /// IL generator loss: L1 (x, y, heading) of the mean rollout of the positive mode vs the expert,
@@ -188,9 +187,10 @@ mod tests {
 
     #[test]
     fn il_chunks_partition_the_batch() {
-        assert_eq!(il_chunks(64), vec![0..16, 16..32, 32..48, 48..64]);
-        assert_eq!(il_chunks(40), vec![0..16, 16..32, 32..40]);
-        assert_eq!(il_chunks(5), vec![0..5]);
+        assert_eq!(il_chunks(64, 256), vec![0..16, 16..32, 32..48, 48..64]);
+        assert_eq!(il_chunks(40, 256), vec![0..16, 16..32, 32..40]);
+        assert_eq!(il_chunks(5, 256), vec![0..5]);
+        assert_eq!(il_chunks(64, 64), vec![0..64]);
     }
 
     /// The IL generator loss summed over sample chunks, and the accumulated gradients of the

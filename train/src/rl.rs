@@ -129,14 +129,17 @@ pub fn collect(
     }
 }
 
-/// Steps of the PPO update evaluated (and backpropagated) together: about `PPO_CHUNK_VIEWS`
-/// views per chunk, so the autodiff graph alive at once is that of a few steps, not of all
-/// B x T' views (peak memory), while each chunk stays large enough for efficient matmuls.
-pub const PPO_CHUNK_VIEWS: usize = 64;
+/// Budget of the PPO update chunks, views x model width: the update is evaluated (and
+/// backpropagated) `PPO_CHUNK_BUDGET / d_model` views at a time (64 at D = 256, one rollout step
+/// of a 64-sample batch), so the autodiff graph alive at once is that of a few steps, not of all
+/// B x T' views (peak memory); a narrow model keeps bigger chunks (fewer, larger ops).
+pub const PPO_CHUNK_BUDGET: usize = 64 * 256;
 
-/// Step ranges of the PPO update for a batch of `b` samples and `steps` rollout steps.
-pub fn ppo_chunks(b: usize, steps: usize) -> Vec<std::ops::Range<usize>> {
-    let per = (PPO_CHUNK_VIEWS / b.max(1)).max(1);
+/// Step ranges of the PPO update for a batch of `b` samples, `steps` rollout steps and model
+/// width `d_model`.
+pub fn ppo_chunks(b: usize, steps: usize, d_model: usize) -> Vec<std::ops::Range<usize>> {
+    let views = (PPO_CHUNK_BUDGET / d_model.max(1)).max(1);
+    let per = (views / b.max(1)).max(1);
     (0..steps)
         .step_by(per)
         .map(|t| t..(t + per).min(steps))
@@ -238,10 +241,11 @@ mod tests {
 
     #[test]
     fn chunks_partition_the_steps() {
-        assert_eq!(ppo_chunks(32, 8), vec![0..2, 2..4, 4..6, 6..8]);
-        assert_eq!(ppo_chunks(200, 3), vec![0..1, 1..2, 2..3]);
-        assert_eq!(ppo_chunks(4, 8), vec![0..8]);
-        assert_eq!(ppo_chunks(25, 5), vec![0..2, 2..4, 4..5]);
+        assert_eq!(ppo_chunks(32, 8, 256), vec![0..2, 2..4, 4..6, 6..8]);
+        assert_eq!(ppo_chunks(200, 3, 256), vec![0..1, 1..2, 2..3]);
+        assert_eq!(ppo_chunks(4, 8, 256), vec![0..8]);
+        assert_eq!(ppo_chunks(25, 5, 256), vec![0..2, 2..4, 4..5]);
+        assert_eq!(ppo_chunks(64, 8, 64), vec![0..4, 4..8]);
     }
 
     /// The PPO loss summed over chunks of steps, and the accumulated gradients of the chunks,

@@ -159,7 +159,7 @@ fn step_grads(
     let mut total = backprop(&mut acc, planner, sel);
     if cfg.training.stage == Stage::Il {
         let mut l1 = 0.0f32;
-        for samples in il_chunks(batch.size) {
+        for samples in il_chunks(batch.size, cfg.model.d_model) {
             let (gen_, v) = il_generator_loss_part(planner, &bt, &pred_ad, cfg, &drop, samples);
             total += backprop(&mut acc, planner, gen_);
             l1 += v;
@@ -182,7 +182,7 @@ fn step_grads(
             drivable,
         );
         let mut parts = [0.0f32; 3];
-        for range in ppo_chunks(batch.size, exp.views.len()) {
+        for range in ppo_chunks(batch.size, exp.views.len(), cfg.model.d_model) {
             let (loss, p) = ppo_loss(planner, &bt, &exp, cfg, range);
             total += backprop(&mut acc, planner, loss);
             parts.iter_mut().zip(p).for_each(|(a, v)| *a += v);
