@@ -110,9 +110,9 @@ pub fn frozen_predictions(
 
 /// Budget of the IL rollout chunks, samples x model width: the autodiff graph of a T'-step
 /// rollout is kept whole until its backward pass, so the batch is rolled out in chunks of
-/// `IL_CHUNK_BUDGET / d_model` samples (16 at D = 256) to bound peak memory, while a narrow
+/// `IL_CHUNK_BUDGET / d_model` samples (32 at D = 256) to bound peak memory, while a narrow
 /// model (whose steps are op-overhead bound, not memory bound) keeps bigger chunks.
-pub const IL_CHUNK_BUDGET: usize = 16 * 256;
+pub const IL_CHUNK_BUDGET: usize = 32 * 256;
 
 /// Sample ranges of the IL generator loss for a batch of `b` samples at width `d_model`.
 pub fn il_chunks(b: usize, d_model: usize) -> Vec<std::ops::Range<usize>> {
@@ -187,9 +187,10 @@ mod tests {
 
     #[test]
     fn il_chunks_partition_the_batch() {
-        assert_eq!(il_chunks(64, 256), vec![0..16, 16..32, 32..48, 48..64]);
-        assert_eq!(il_chunks(40, 256), vec![0..16, 16..32, 32..40]);
+        assert_eq!(il_chunks(64, 256), vec![0..32, 32..64]);
+        assert_eq!(il_chunks(70, 256), vec![0..32, 32..64, 64..70]);
         assert_eq!(il_chunks(5, 256), vec![0..5]);
+        assert_eq!(il_chunks(64, 512), vec![0..16, 16..32, 32..48, 48..64]);
         assert_eq!(il_chunks(64, 64), vec![0..64]);
     }
 
