@@ -2,6 +2,7 @@
 # The main job end to end on generated nuPlan-format data:
 # synth -> ingest -> cache build -> verify -> inspect -> render -> train (IL + RL) -> eval.
 # Usage: scripts/demo.sh [OUT]   (default out/demo). Reruns resume / reuse what is there.
+# Env: CARP=path/to/carp skips the release build and runs that binary.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-out/demo}"
@@ -9,9 +10,11 @@ LOGS="${CARP_DEMO_LOGS:-4}"
 MINUTES="${CARP_DEMO_MINUTES:-3}"
 STEPS="${CARP_DEMO_STEPS:-150}"
 
-echo "== build (release)"
-cargo build --release --locked -p carp-tools
-CARP="${CARGO_TARGET_DIR:-target}/release/carp"
+if [ -z "${CARP:-}" ]; then   # CARP=path/to/carp runs an already built binary instead
+  echo "== build (release)"
+  cargo build --release --locked -p carp-tools
+  CARP="${CARGO_TARGET_DIR:-target}/release/carp"
+fi
 
 echo "== 1. synth: $LOGS logs x $MINUTES min of nuPlan-format data"
 "$CARP" synth --out "$OUT/synth" --logs "$LOGS" --minutes "$MINUTES" --seed 42
