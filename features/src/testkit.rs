@@ -253,6 +253,7 @@ impl LogBuilder {
                     width,
                     length,
                     height: 1.5,
+                    row: self.log.boxes.len() as u32,
                 });
             }
         }

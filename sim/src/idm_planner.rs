@@ -26,8 +26,11 @@ use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use carp_ingest::log::Category;
 use carp_ingest::map::{MapModel, Point2, TrafficLightStatus};
 
-use crate::geometry::{OrientedBox, point_in_polygon, point_segment_distance, segments_intersect};
+use crate::geometry::{
+    OrientedBox, point_in_polygon, point_ring_distance, polygon_distance, polygons_intersect,
+};
 use crate::map_query::LaneRef;
+use crate::path::{InterpolatedPath, discrete_path};
 use crate::sim::PlannerInput;
 use crate::trajectory::{Trajectory, TrajectoryPoint};
 use crate::vehicle::principal_value;
@@ -71,68 +74,12 @@ impl Default for IdmConfig {
 /// The lane path planned on the first call.
 #[derive(Debug, Clone)]
 struct EgoPath {
-    /// Path states `(progress, x, y, heading)` after the devkit's filtering.
-    states: Vec<[f64; 4]>,
-    /// Unwrapped headings of `states` (the devkit's `AngularInterpolator`).
-    unwrapped: Vec<f64>,
+    /// The devkit's `InterpolatedPath` of the planned edges.
+    path: InterpolatedPath,
     /// All baseline points, for projecting the ego centre.
     line: Vec<Point2>,
     /// Candidate edges (interior edges of the route blocks).
     candidates: BTreeSet<LaneRef>,
-}
-
-impl EgoPath {
-    fn start(&self) -> f64 {
-        self.states[0][0]
-    }
-
-    fn end(&self) -> f64 {
-        self.states[self.states.len() - 1][0]
-    }
-
-    /// `(x, y, heading)` at `progress` (inside the path), linear in x, y and unwrapped heading.
-    fn at(&self, progress: f64) -> [f64; 3] {
-        let st = &self.states;
-        let i = st
-            .partition_point(|s| s[0] < progress)
-            .clamp(1, st.len() - 1);
-        let (a, b) = (&st[i - 1], &st[i]);
-        let w = if b[0] > a[0] {
-            (progress - a[0]) / (b[0] - a[0])
-        } else {
-            0.0
-        };
-        let h = self.unwrapped[i - 1] + w * (self.unwrapped[i] - self.unwrapped[i - 1]);
-        [
-            a[1] + w * (b[1] - a[1]),
-            a[2] + w * (b[2] - a[2]),
-            principal_value(h),
-        ]
-    }
-
-    fn clamp(&self, p: f64) -> f64 {
-        self.start().max(p.min(self.end()))
-    }
-
-    /// The devkit's `trim_path(path, start, end)` as points.
-    fn trim(&self, start: f64, end: f64) -> Vec<Point2> {
-        let st = &self.states;
-        let xy = |s: &[f64; 4]| [s[1], s[2]];
-        let Some(front) = st.iter().position(|s| s[0] > start) else {
-            return st[st.len() - 2..].iter().map(xy).collect();
-        };
-        let Some(tail) = st.iter().rposition(|s| s[0] < end) else {
-            return st[..2].iter().map(xy).collect();
-        };
-        let a = self.at(start);
-        let b = self.at(end);
-        let mut out = vec![[a[0], a[1]]];
-        if front <= tail {
-            out.extend(st[front..=tail].iter().map(xy));
-        }
-        out.push([b[0], b[1]]);
-        out
-    }
 }
 
 /// Arc length of the point of `line` nearest `p` (shapely's `project`: the first nearest).
@@ -155,54 +102,6 @@ fn project(line: &[Point2], p: Point2) -> f64 {
         acc += l;
     }
     best.1
-}
-
-/// True iff the two simple polygons (vertex rings, open or closed) overlap or touch.
-fn polygons_intersect(a: &[Point2], b: &[Point2]) -> bool {
-    let seg = |r: &[Point2], i: usize| (r[i], r[(i + 1) % r.len()]);
-    for i in 0..a.len() {
-        let (a0, a1) = seg(a, i);
-        for j in 0..b.len() {
-            let (b0, b1) = seg(b, j);
-            if segments_intersect(a0, a1, b0, b1) {
-                return true;
-            }
-        }
-    }
-    let inside = |p: Point2, r: &[Point2]| {
-        let poly = carp_ingest::map::Polygon {
-            exterior: r.to_vec(),
-            holes: Vec::new(),
-        };
-        point_in_polygon(p, &poly)
-    };
-    (!a.is_empty() && inside(a[0], b)) || (!b.is_empty() && inside(b[0], a))
-}
-
-/// Distance between two simple polygons: 0 when they intersect, else the least
-/// vertex-to-edge distance (shapely's `nearest_points` distance).
-fn polygon_distance(a: &[Point2], b: &[Point2]) -> f64 {
-    if polygons_intersect(a, b) {
-        return 0.0;
-    }
-    let one_way = |p: &[Point2], q: &[Point2]| {
-        p.iter()
-            .flat_map(|v| {
-                (0..q.len()).map(move |j| point_segment_distance(*v, q[j], q[(j + 1) % q.len()]))
-            })
-            .fold(f64::INFINITY, f64::min)
-    };
-    one_way(a, b).min(one_way(b, a))
-}
-
-/// Distance from a point to a polygon ring (0 inside).
-fn point_ring_distance(p: Point2, r: &[Point2]) -> f64 {
-    if polygons_intersect(&[p], r) {
-        return 0.0;
-    }
-    (0..r.len())
-        .map(|j| point_segment_distance(p, r[j], r[(j + 1) % r.len()]))
-        .fold(f64::INFINITY, f64::min)
 }
 
 /// The ego's expanded path: the trimmed path buffered by `half` (round joins, square caps)
@@ -408,46 +307,14 @@ impl IdmPlanner {
         let ego_speed = input.ego.v.abs();
         self.target_speed = if limit > ego_speed { limit } else { ego_speed };
         // Discrete path: every baseline point with its heading to the next point.
-        let mut pts: Vec<[f64; 3]> = Vec::new();
-        for e in &plan {
-            let b = q.baseline(*e);
-            for i in 0..b.len() {
-                let (u, v) = if i + 1 < b.len() {
-                    (b[i], b[i + 1])
-                } else if i > 0 {
-                    (b[i - 1], b[i])
-                } else {
-                    continue;
-                };
-                pts.push([b[i][0], b[i][1], (v[1] - u[1]).atan2(v[0] - u[0])]);
-            }
-        }
-        let line: Vec<Point2> = pts.iter().map(|p| [p[0], p[1]]).collect();
-        let mut progress = vec![0.0];
-        for w in line.windows(2) {
-            let last = progress[progress.len() - 1];
-            progress.push(last + (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]));
-        }
-        // `create_path_from_se2`: drop state i when progress[i+1] ≈ progress[i]; the zip with
-        // n−1 flags drops the last state too.
-        let states: Vec<[f64; 4]> = (0..pts.len().saturating_sub(1))
-            .filter(|&i| (progress[i + 1] - progress[i]).abs() > 1e-8)
-            .map(|i| [progress[i], pts[i][0], pts[i][1], pts[i][2]])
+        let pts: Vec<[f64; 3]> = plan
+            .iter()
+            .flat_map(|e| discrete_path(q.baseline(*e)))
             .collect();
-        if states.len() < 2 {
-            return Err(IdmFailure::ShortPath);
-        }
-        let mut unwrapped = Vec::with_capacity(states.len());
-        for s in &states {
-            let h = match unwrapped.last() {
-                Some(&prev) => prev + principal_value(s[3] - prev),
-                None => s[3],
-            };
-            unwrapped.push(h);
-        }
+        let line: Vec<Point2> = pts.iter().map(|p| [p[0], p[1]]).collect();
+        let path = InterpolatedPath::from_poses(&pts).ok_or(IdmFailure::ShortPath)?;
         Ok(EgoPath {
-            states,
-            unwrapped,
+            path,
             line,
             candidates,
         })
@@ -461,9 +328,10 @@ impl IdmPlanner {
                 Err(f) => self.failure = Some(f),
             }
         }
-        let Some(path) = &self.path else {
+        let Some(ego_path) = &self.path else {
             return crate::planners::constant_velocity(input);
         };
+        let path = &ego_path.path;
         let cfg = &self.cfg;
         let p = input.params;
         let center = input.ego.center(&p);
@@ -492,7 +360,7 @@ impl IdmPlanner {
         for l in input.lights {
             let r = LaneRef::Connector(l.connector_fid);
             if l.status == TrafficLightStatus::Red
-                && path.candidates.contains(&r)
+                && ego_path.candidates.contains(&r)
                 && let Some(poly) = input.map.polygon(r)
             {
                 objs.push(Obj {
@@ -504,7 +372,7 @@ impl IdmPlanner {
             }
         }
         let horizon = cfg.samples as f64 * cfg.sample_interval;
-        let mut progress = project(&path.line, center);
+        let mut progress = project(&ego_path.line, center);
         let mut v = input.ego.v;
         let d = p.rear_axle_to_center;
         let pose_at = |prog: f64| path.at(path.clamp(prog));

@@ -6,10 +6,12 @@
 pub mod controller;
 pub mod error;
 pub mod geometry;
+pub mod idm_agents;
 pub mod idm_planner;
 pub mod map_query;
 pub mod metrics;
 pub mod open_loop;
+pub mod path;
 pub mod planners;
 pub mod report;
 pub mod sim;

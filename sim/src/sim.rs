@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use crate::controller::{LqrConfig, track};
 use crate::error::EvalError;
 use crate::geometry::OrientedBox;
+use crate::idm_agents::{IdmAgents, IdmAgentsBuild, IdmAgentsConfig};
 use crate::map_query::MapQuery;
 use crate::metrics::{AgentBox, MetricInput, MetricReport, evaluate};
 use crate::trajectory::Trajectory;
@@ -40,6 +41,9 @@ pub struct SimConfig {
     pub params: VehicleParams,
     /// Tracker.
     pub lqr: LqrConfig,
+    /// Agents: `None` replays the log (CLS-NR); `Some` simulates the devkit's IDM agents
+    /// (CLS-R, [`crate::idm_agents`]).
+    pub reactive: Option<IdmAgentsConfig>,
 }
 
 impl Default for SimConfig {
@@ -52,6 +56,7 @@ impl Default for SimConfig {
             rate: PlannerRate::TenHz,
             params: VehicleParams::PACIFICA,
             lqr: LqrConfig::default(),
+            reactive: None,
         }
     }
 }
@@ -123,7 +128,12 @@ pub struct ScenarioResult {
     pub expert: Vec<VehicleState>,
     /// Metric detail and scores.
     pub report: MetricReport,
-    /// CLS-NR of the scenario.
+    /// Agents per iteration as the planner and the metrics saw them (the log's, or the IDM
+    /// agents' with the open-loop objects).
+    pub agents: Vec<Vec<AgentBox>>,
+    /// The IDM agents' build counts (reactive runs only).
+    pub idm_build: Option<IdmAgentsBuild>,
+    /// The scenario score: CLS-NR, or CLS-R for a reactive run (same metrics and weights).
     pub cls: f64,
 }
 
@@ -226,7 +236,14 @@ pub fn simulate(
         .zip(&times)
         .map(|(&f, &t)| expert_state(log, f, t))
         .collect();
-    let agents: Vec<Vec<AgentBox>> = frames.iter().map(|&f| frame_agents(log, f)).collect();
+    let mut reactive = cfg
+        .reactive
+        .map(|c| IdmAgents::build(log, map, frames[0], &expert[0], &cfg.params, c));
+    let mut agents: Vec<Vec<AgentBox>> = match &reactive {
+        None => frames.iter().map(|&f| frame_agents(log, f)).collect(),
+        Some(r) => vec![r.observation(log, frames[0])],
+    };
+    let idm_build = reactive.as_ref().map(|r| r.build);
     let route: &[i64] = log
         .scenes
         .get(log.frames[frames[0]].scene as usize)
@@ -274,6 +291,12 @@ pub fn simulate(
             * 1e-6;
         let mut next = step(&cur, cmd, dt, &cfg.params);
         next.t = times[i + 1];
+        // Devkit order: the observation is updated with the ego state of this iteration
+        // (the history's current state), then read for the next.
+        if let Some(r) = reactive.as_mut() {
+            r.propagate(map, log, frames[i + 1], &cur, &cfg.params, dt);
+            agents.push(r.observation(log, frames[i + 1]));
+        }
         ego.push(next);
     }
     // Devkit: the history records iterations 0..N-2 (the state reached at the last iteration is
@@ -295,6 +318,8 @@ pub fn simulate(
         ego,
         expert,
         report,
+        agents,
+        idm_build,
         cls,
     })
 }

@@ -16,6 +16,29 @@ pub fn wrap(a: f64) -> f64 {
     x
 }
 
+/// Largest vertex spacing of the baseline paths carp writes, m. nuPlan's baselines are densely
+/// sampled polylines and the devkit relies on it: `create_path_from_se2` drops a path's last
+/// vertex, so a 2-point baseline gives its IDM agents a 1-point path, which it rejects.
+pub const BASELINE_STEP_M: f64 = 1.0;
+
+/// Inserts evenly spaced vertices into every segment longer than `max_step`, keeping the
+/// original vertices, so the line is geometrically unchanged.
+pub fn densify(line: &[P], max_step: f64) -> Vec<P> {
+    let mut out = Vec::with_capacity(line.len());
+    for w in line.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let n = (dist(a, b) / max_step).ceil().max(1.0) as usize;
+        for k in 0..n {
+            let t = k as f64 / n as f64;
+            out.push([a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t]);
+        }
+    }
+    if let Some(&last) = line.last() {
+        out.push(last);
+    }
+    out
+}
+
 /// Euclidean distance.
 pub fn dist(a: P, b: P) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
@@ -258,6 +281,22 @@ pub fn point_in_ring(p: P, ring: &[P]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn densify_keeps_vertices_and_bounds_spacing() {
+        let line = [[0.0, 0.0], [2.5, 0.0], [2.5, 0.4], [2.5, 3.4]];
+        let d = densify(&line, 1.0);
+        // 2.5 m → 3 pieces, 0.4 m → 1, 3.0 m → 3 (exactly 1 m each), plus the end.
+        assert_eq!(d.len(), 3 + 1 + 3 + 1);
+        for v in line {
+            assert!(d.contains(&v), "{v:?} kept");
+        }
+        for w in d.windows(2) {
+            assert!(dist(w[0], w[1]) <= 1.0 + 1e-12);
+        }
+        assert!((d[1][0] - 2.5 / 3.0).abs() < 1e-12 && d[1][1] == 0.0);
+        assert_eq!(densify(&[[1.0, 1.0]], 1.0), vec![[1.0, 1.0]]);
+    }
 
     #[test]
     fn polyline_lookup_and_offset() {

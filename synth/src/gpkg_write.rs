@@ -8,7 +8,7 @@ use rusqlite::Connection;
 use rusqlite::types::Value;
 
 use crate::error::SynthError;
-use crate::geom::P;
+use crate::geom::{BASELINE_STEP_M, P, densify};
 use crate::names::Location;
 use crate::wkb_write::{gp_linestring, gp_point, gp_polygon};
 use crate::world::World;
@@ -489,7 +489,7 @@ fn layer_rows(w: &World, layer: &str) -> Vec<Row> {
             .iter()
             .map(|c| Row {
                 fid: c.fid,
-                geom: Geom::Line(c.center.clone()),
+                geom: Geom::Line(densify(&c.center, BASELINE_STEP_M)),
                 values: vec![
                     i(c.exit_group),
                     i(c.exit_lane),
@@ -552,13 +552,13 @@ fn layer_rows(w: &World, layer: &str) -> Vec<Row> {
                 .iter()
                 .map(|l| Row {
                     fid: l.baseline_fid,
-                    geom: Geom::Line(l.center.clone()),
+                    geom: Geom::Line(densify(&l.center, BASELINE_STEP_M)),
                     values: vec![i(0), i(0), i(l.fid), Value::Null, t("")],
                 })
                 .collect();
             v.extend(w.connectors.iter().map(|c| Row {
                 fid: c.baseline_fid,
-                geom: Geom::Line(c.center.clone()),
+                geom: Geom::Line(densify(&c.center, BASELINE_STEP_M)),
                 values: vec![i(1), i(0), Value::Null, i(c.fid), t("")],
             }));
             v

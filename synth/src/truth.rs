@@ -1,6 +1,7 @@
 //! Ground truth returned by [`crate::synth`]: what the generator believes it wrote, in the
 //! units a reader reports (UTM metres, µs, raw token bytes).
 
+use crate::geom::{BASELINE_STEP_M, densify};
 use crate::names::Location;
 use crate::world::World;
 
@@ -88,7 +89,7 @@ pub fn map_truth(w: &World, loc: &Location, origin: [f64; 2]) -> MapTruth {
             .map(|l| {
                 (
                     l.fid,
-                    l.center
+                    densify(&l.center, BASELINE_STEP_M)
                         .iter()
                         .map(|p| [p[0] + origin[0], p[1] + origin[1]])
                         .collect(),

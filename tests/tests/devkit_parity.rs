@@ -663,3 +663,240 @@ fn carp_open_loop_simulation_matches_the_devkit_for_cv_expert_and_idm() {
         bad.join("\n")
     );
 }
+
+// ------------------------------------------------------------------------ reactive agents (CLS-R)
+
+/// Agents of a devkit reactive run's history samples (`agent_rows`: within 60 m of the ego):
+/// `[token, type, x, y, heading, length, width, vx, vy]` as carp metric boxes.
+fn devkit_agents(c: &Case<'_>, rows: &serde_json::Value) -> Vec<Vec<carp_sim::metrics::AgentBox>> {
+    let by_token: BTreeMap<String, u32> = c
+        .log
+        .tracks
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (t.token.hex(), i as u32))
+        .collect();
+    rows.as_array()
+        .unwrap()
+        .iter()
+        .map(|it| {
+            it.as_array()
+                .unwrap()
+                .iter()
+                .map(|a| {
+                    let f = |i: usize| a[i].as_f64().unwrap();
+                    let token = a[0].as_str().unwrap();
+                    carp_sim::metrics::AgentBox {
+                        track: by_token[token],
+                        category: carp_ingest::log::Category::from_name(a[1].as_str().unwrap())
+                            .unwrap(),
+                        bx: carp_sim::geometry::OrientedBox {
+                            x: f(2),
+                            y: f(3),
+                            heading: f(4),
+                            length: f(5),
+                            width: f(6),
+                        },
+                        speed: f(7).hypot(f(8)),
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// carp's simulation of one fixture scenario with reactive (IDM) agents.
+fn carp_reactive_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_sim::ScenarioResult {
+    let token = sc["token"].as_str().unwrap();
+    let frame = c
+        .log
+        .frames
+        .iter()
+        .position(|f| f.token.hex() == token)
+        .unwrap();
+    let spec = ScenarioSpec::at_frame(c.log, frame, sc["scenario_type"].as_str().unwrap());
+    let q = MapQuery::new(c.map);
+    let mut planner = p();
+    let cfg = SimConfig {
+        reactive: Some(carp_sim::idm_agents::IdmAgentsConfig::default()),
+        ..SimConfig::default()
+    };
+    carp_sim::simulate(c.log, &q, &spec, &mut *planner, &cfg).unwrap()
+}
+
+/// Reactive runs of the fixture: (case label, planner, run json).
+fn reactive_runs(fx: &serde_json::Value) -> Vec<(&serde_json::Value, String, &serde_json::Value)> {
+    let mut out = Vec::new();
+    for sc in fx["scenarios"].as_array().unwrap() {
+        for (key, run) in sc["runs"].as_object().unwrap() {
+            if let Some(p) = key.strip_prefix("r/")
+                && run.get("agents").is_some()
+            {
+                out.push((sc, p.to_string(), run));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn carp_metrics_on_devkit_reactive_rollouts_match_the_devkit() {
+    let fx = read_json(&fixture_dir().join("devkit_runs.json.gz"));
+    let d = data();
+    let (mut checked, mut bad) = (0, Vec::new());
+    for (sc, planner, run) in reactive_runs(&fx) {
+        let c = case(d, sc);
+        let ego: Vec<VehicleState> = run["ego"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| row_state(r, c.t0))
+            .collect();
+        let expert: Vec<VehicleState> = c
+            .frames
+            .iter()
+            .map(|&f| {
+                expert_state(
+                    c.log,
+                    f,
+                    (c.log.frames[f].timestamp_us - c.t0) as f64 * 1e-6,
+                )
+            })
+            .collect();
+        let agents = devkit_agents(&c, &run["agents"]);
+        let q = MapQuery::new(c.map);
+        let rep = evaluate(&MetricInput {
+            map: &q,
+            params: VehicleParams::PACIFICA,
+            ego: &ego,
+            expert: &expert,
+            agents: &agents,
+        });
+        let label = format!("{} r/{planner}", &sc["token"].as_str().unwrap()[..8]);
+        for (name, v) in metric_map(&rep.scores) {
+            checked += 1;
+            let dv = run["metrics"][name].as_f64().unwrap();
+            if (v - dv).abs() > TOL {
+                bad.push(format!("{label} {name}: carp {v:.4} devkit {dv:.4}"));
+            }
+        }
+        let (s, ds) = (rep.scores.cls(), run["score"].as_f64().unwrap());
+        if (s - ds).abs() > TOL {
+            bad.push(format!("{label} score: carp {s:.4} devkit {ds:.4}"));
+        }
+    }
+    assert!(checked >= 8 * 24, "only {checked} metric values checked");
+    assert!(
+        bad.is_empty(),
+        "{} of {checked} CLS-R metric values differ by more than {TOL}:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
+}
+
+/// carp's reactive simulation against the devkit's: the largest ego gap, the largest gap of
+/// an agent the devkit reports (within 60 m of the ego), agents missing on either side, and
+/// the two CLS-R scores.
+fn reactive_gaps(planner: &str) -> Vec<(String, f64, f64, usize, f64, f64)> {
+    let fx = read_json(&fixture_dir().join("devkit_runs.json.gz"));
+    let d = data();
+    let p = PLANNERS.iter().find(|(n, _)| *n == planner).unwrap().1;
+    let mut out = Vec::new();
+    for (sc, pl, run) in reactive_runs(&fx) {
+        if pl != planner {
+            continue;
+        }
+        let c = case(d, sc);
+        let r = carp_reactive_run(&c, sc, p);
+        let ego_gap = run["ego"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(&r.ego)
+            .map(|(row, s)| (row[1].as_f64().unwrap() - s.x).hypot(row[2].as_f64().unwrap() - s.y))
+            .fold(0.0, f64::max);
+        let dk = devkit_agents(&c, &run["agents"]);
+        let (mut agent_gap, mut missing) = (0.0f64, 0usize);
+        for (i, dk_i) in dk.iter().enumerate() {
+            for a in dk_i {
+                match r.agents[i].iter().find(|b| b.track == a.track) {
+                    Some(b) => {
+                        let g = (a.bx.x - b.bx.x).hypot(a.bx.y - b.bx.y);
+                        if std::env::var_os("CARP_DEBUG_AGENTS").is_some()
+                            && g > 0.01
+                            && agent_gap <= 0.01
+                        {
+                            eprintln!(
+                                "  first off: it {i} track {} {} devkit ({:.3},{:.3},{:.3}) v {:.3} carp ({:.3},{:.3},{:.3}) v {:.3}",
+                                a.track,
+                                &c.log.tracks[a.track as usize].token.hex()[..8],
+                                a.bx.x,
+                                a.bx.y,
+                                a.bx.heading,
+                                a.speed,
+                                b.bx.x,
+                                b.bx.y,
+                                b.bx.heading,
+                                b.speed
+                            );
+                        }
+                        agent_gap = agent_gap.max(g);
+                    }
+                    None => missing += 1,
+                }
+            }
+        }
+        out.push((
+            format!(
+                "{} {}",
+                sc["scenario_type"].as_str().unwrap(),
+                &sc["token"].as_str().unwrap()[..8]
+            ),
+            ego_gap,
+            agent_gap,
+            missing,
+            run["score"].as_f64().unwrap(),
+            r.cls,
+        ));
+    }
+    out
+}
+
+fn check_reactive(planner: &str) {
+    let gaps = reactive_gaps(planner);
+    for (n, g, ag, m, ds, cs) in &gaps {
+        eprintln!(
+            "r/{planner} {n}: ego gap {g:.1e} m, agent gap {ag:.1e} m, missing {m}, devkit {ds:.4} carp {cs:.4}"
+        );
+    }
+    assert!(gaps.len() >= 10, "only {} reactive runs", gaps.len());
+    let bad: Vec<String> = gaps
+        .iter()
+        .filter(|(_, g, ag, m, ds, cs)| *g > 0.05 || *ag > 0.05 || *m > 0 || (ds - cs).abs() > 0.01)
+        .map(|(n, g, ag, m, ds, cs)| {
+            format!("{n}: ego {g:.3} m, agents {ag:.3} m, missing {m}, devkit {ds:.4} carp {cs:.4}")
+        })
+        .collect();
+    assert!(
+        bad.is_empty(),
+        "r/{planner}: {} of {} scenarios off:\n{}",
+        bad.len(),
+        gaps.len(),
+        bad.join("\n")
+    );
+}
+
+#[test]
+fn reactive_simulation_with_the_expert_matches_the_devkit() {
+    check_reactive("expert");
+}
+
+#[test]
+fn reactive_simulation_with_idm_matches_the_devkit() {
+    check_reactive("idm");
+}
+
+#[test]
+fn reactive_simulation_with_constant_velocity_matches_the_devkit() {
+    check_reactive("cv");
+}

@@ -182,6 +182,9 @@ pub struct TrackedBox {
     pub length: f64,
     /// Box height.
     pub height: f64,
+    /// Rank of the row in `lidar_box` scan (rowid) order: the order SQLite returns a frame's
+    /// objects to the devkit, which its IDM agents are built and updated in.
+    pub row: u32,
 }
 
 /// One traffic_light_status row.

@@ -512,6 +512,7 @@ fn read_boxes(
             width: c.real(v(8)?, "width")?,
             length: c.real(v(9)?, "length")?,
             height: c.real(v(10)?, "height")?,
+            row: i as u32,
         });
         Ok(())
     })?;

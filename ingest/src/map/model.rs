@@ -107,6 +107,9 @@ pub struct LaneConnector {
     pub speed_limit_mps: Option<f64>,
     /// True iff `traffic_light_stop_line_fids` is non-empty.
     pub has_traffic_light: bool,
+    /// `traffic_light_stop_line_fids`: the `stop_polygons` fids of its traffic light (the
+    /// devkit's `LaneConnector.stop_lines` candidates), in stored order.
+    pub stop_line_fids: Vec<i64>,
     /// `intersection_fid`, if any.
     pub intersection_fid: Option<i64>,
     /// `turn_type_fid`, if any.

@@ -655,10 +655,18 @@ impl<'a> Ctx<'a> {
                 self.line(layer, r)?;
                 let (polygon, left_boundary, right_boundary) =
                     shapes.remove(&r.fid).unwrap_or_default();
-                let has_traffic_light = match &r.vals[5] {
-                    Value::Null => false,
-                    Value::Text(t) => t.split(',').any(|s| !s.trim().is_empty()),
-                    Value::Integer(_) => true,
+                // The devkit's `has_traffic_lights` is `bool(text)`; its `stop_lines` look the
+                // comma-separated ids up in `stop_polygons`. An id that is not an integer can
+                // match no stop polygon fid, so it is left out (not an error: unverified data).
+                let (has_traffic_light, stop_line_fids) = match &r.vals[5] {
+                    Value::Null => (false, Vec::new()),
+                    Value::Text(t) => (
+                        t.split(',').any(|s| !s.trim().is_empty()),
+                        t.split(',')
+                            .filter_map(|s| s.trim().parse::<i64>().ok())
+                            .collect(),
+                    ),
+                    Value::Integer(i) => (true, vec![*i]),
                     other => {
                         return Err(self.bad(
                             layer,
@@ -681,6 +689,7 @@ impl<'a> Ctx<'a> {
                     polygon,
                     speed_limit_mps: self.opt_f64(layer, r, 6, "speed_limit_mps")?,
                     has_traffic_light,
+                    stop_line_fids,
                     intersection_fid: self.opt_i64(layer, r, 3, "intersection_fid")?,
                     turn_type_fid: self.opt_i64(layer, r, 4, "turn_type_fid")?,
                 })

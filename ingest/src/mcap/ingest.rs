@@ -610,6 +610,7 @@ fn build_boxes(path: &Path, raw: &Raw, frames: &[Frame]) -> Result<(Vec<Track>, 
                 width: o.width,
                 length: o.length,
                 height: o.height,
+                row: pending.len() as u32,
             };
             pending.push((b, token, track));
         }

@@ -98,6 +98,7 @@ pub fn small_log() -> LogData {
                 width: tk.width + if t == 0 && f == 1 { 0.1 } else { 0.0 },
                 length: tk.length,
                 height: tk.height,
+                row: boxes.len() as u32,
             });
         }
     }

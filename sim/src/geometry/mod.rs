@@ -189,6 +189,54 @@ pub fn polygon_bounds(poly: &Polygon) -> [f64; 4] {
     )
 }
 
+/// True iff the two simple polygons (vertex rings, open or closed) overlap or touch.
+pub fn polygons_intersect(a: &[Point2], b: &[Point2]) -> bool {
+    let seg = |r: &[Point2], i: usize| (r[i], r[(i + 1) % r.len()]);
+    for i in 0..a.len() {
+        let (a0, a1) = seg(a, i);
+        for j in 0..b.len() {
+            let (b0, b1) = seg(b, j);
+            if segments_intersect(a0, a1, b0, b1) {
+                return true;
+            }
+        }
+    }
+    let inside = |p: Point2, r: &[Point2]| {
+        let poly = Polygon {
+            exterior: r.to_vec(),
+            holes: Vec::new(),
+        };
+        point_in_polygon(p, &poly)
+    };
+    (!a.is_empty() && inside(a[0], b)) || (!b.is_empty() && inside(b[0], a))
+}
+
+/// Distance between two simple polygons: 0 when they intersect, else the least
+/// vertex-to-edge distance (shapely's `nearest_points` distance).
+pub fn polygon_distance(a: &[Point2], b: &[Point2]) -> f64 {
+    if polygons_intersect(a, b) {
+        return 0.0;
+    }
+    let one_way = |p: &[Point2], q: &[Point2]| {
+        p.iter()
+            .flat_map(|v| {
+                (0..q.len()).map(move |j| point_segment_distance(*v, q[j], q[(j + 1) % q.len()]))
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    one_way(a, b).min(one_way(b, a))
+}
+
+/// Distance from a point to a polygon ring (0 inside).
+pub fn point_ring_distance(p: Point2, r: &[Point2]) -> f64 {
+    if polygons_intersect(&[p], r) {
+        return 0.0;
+    }
+    (0..r.len())
+        .map(|j| point_segment_distance(p, r[j], r[(j + 1) % r.len()]))
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// The projection of a point onto a polyline.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Projection {

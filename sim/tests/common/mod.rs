@@ -185,6 +185,7 @@ pub fn make_log(
                 width: wid,
                 length: len,
                 height: 1.5,
+                row: bx.len() as u32,
             });
         }
     }
