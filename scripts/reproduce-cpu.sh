@@ -72,10 +72,10 @@ for r in $RUNS; do
     > "$OUT/open-loop-$r.json"
 done
 "$CARP" eval closed-loop --index "$EV/cache/index.arrow" --maps "$EV/synth/maps" --out "$OUT/cl-base" \
-  --max-scenarios "$SCENARIOS" --planners expert,cv,idm --ols
+  --max-scenarios "$SCENARIOS" --planners expert,cv,idm --ols --reactive
 for r in $RUNS; do
   "$CARP" eval closed-loop --index "$EV/cache/index.arrow" --maps "$EV/synth/maps" --out "$OUT/cl-$r" \
-    --max-scenarios "$SCENARIOS" --planners "" --run "$OUT/run-$r" --cache "$EV/cache" --one-hz --ols
+    --max-scenarios "$SCENARIOS" --planners "" --run "$OUT/run-$r" --cache "$EV/cache" --one-hz --ols --reactive
 done
 stamp "eval"
 
@@ -92,6 +92,12 @@ echo "== results"
   head -2 "$OUT/cl-base/summary.md"
   tail -n +3 "$OUT/cl-base/summary.md"
   for r in $RUNS; do tail -n +3 "$OUT/cl-$r/summary.md" | sed "s/^| model |/| $r |/"; done
+  echo
+  echo "Closed loop with reactive agents (CLS-R, the devkit's IDM agents, same scenarios):"
+  echo
+  head -2 "$OUT/cl-base/summary_reactive.md"
+  tail -n +3 "$OUT/cl-base/summary_reactive.md"
+  for r in $RUNS; do tail -n +3 "$OUT/cl-$r/summary_reactive.md" | sed "s/^| model |/| $r |/"; done
   echo
   echo "Open loop (devkit OLS metric set, same scenarios):"
   echo

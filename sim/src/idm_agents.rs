@@ -777,17 +777,6 @@ impl IdmAgents {
                 }
                 None => (agent.path.end() - agent.progress, 0.0, agent.length / 2.0),
             };
-            if let Ok(t) = std::env::var("CARP_DEBUG_TRACK")
-                && t.parse::<u32>().ok() == Some(agent.track)
-            {
-                eprintln!(
-                    "CARP step prog {:.4} v {:.4} lead gap {gap:.4} v {lead_speed:.4} lr {lead_rear:.3} target {:.2} end {:.3} key {nearest:?}",
-                    agent.progress,
-                    agent.speed,
-                    agent.target_speed,
-                    agent.path.end()
-                );
-            }
             let agent = &mut self.agents[i];
             if let Some(limit) = agent.route.back().and_then(|r| own_speed_limit(q, *r))
                 && limit > 0.0

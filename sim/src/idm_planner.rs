@@ -107,10 +107,37 @@ fn project(line: &[Point2], p: Point2) -> f64 {
 /// The ego's expanded path: the trimmed path buffered by `half` (round joins, square caps)
 /// as rectangles per segment and discs at the inner vertices, plus the ego footprint.
 struct Corridor {
-    rects: Vec<[Point2; 4]>,
+    rects: Vec<([Point2; 4], [f64; 4])>,
     discs: Vec<Point2>,
     half: f64,
     footprint: [Point2; 4],
+    /// Bounds of everything above, for a quick reject.
+    bounds: [f64; 4],
+}
+
+/// Axis-aligned bounds `[min x, min y, max x, max y]` of points.
+fn bounds_of(pts: &[Point2]) -> [f64; 4] {
+    pts.iter().fold(
+        [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |b, p| {
+            [
+                b[0].min(p[0]),
+                b[1].min(p[1]),
+                b[2].max(p[0]),
+                b[3].max(p[1]),
+            ]
+        },
+    )
+}
+
+/// True iff two bounds overlap or touch after growing `a` by `pad`.
+fn bounds_meet(a: &[f64; 4], b: &[f64; 4], pad: f64) -> bool {
+    a[0] - pad <= b[2] && b[0] <= a[2] + pad && a[1] - pad <= b[3] && b[1] <= a[3] + pad
 }
 
 impl Corridor {
@@ -121,7 +148,7 @@ impl Corridor {
             .map(|w| (w[0], w[1]))
             .collect();
         let n = segs.len();
-        let rects = segs
+        let rects: Vec<[Point2; 4]> = segs
             .iter()
             .enumerate()
             .map(|(i, &(a, b))| {
@@ -141,22 +168,46 @@ impl Corridor {
                 ]
             })
             .collect();
-        let discs = segs.iter().skip(1).map(|s| s.0).collect();
+        let rects: Vec<([Point2; 4], [f64; 4])> = rects
+            .into_iter()
+            .map(|r: [Point2; 4]| (r, bounds_of(&r)))
+            .collect();
+        let discs: Vec<Point2> = segs.iter().skip(1).map(|s| s.0).collect();
+        let mut all: Vec<Point2> = footprint.to_vec();
+        all.extend(rects.iter().flat_map(|r| r.0));
+        let mut bounds = bounds_of(&all);
+        let d = bounds_of(&discs);
+        if !discs.is_empty() {
+            bounds = [
+                bounds[0].min(d[0] - half),
+                bounds[1].min(d[1] - half),
+                bounds[2].max(d[2] + half),
+                bounds[3].max(d[3] + half),
+            ];
+        }
         Corridor {
             rects,
             discs,
             half,
             footprint,
+            bounds,
         }
     }
 
     fn intersects(&self, poly: &[Point2]) -> bool {
+        let pb = bounds_of(poly);
+        if !bounds_meet(&self.bounds, &pb, 0.0) {
+            return false;
+        }
         polygons_intersect(&self.footprint, poly)
-            || self.rects.iter().any(|r| polygons_intersect(r, poly))
             || self
-                .discs
+                .rects
                 .iter()
-                .any(|c| point_ring_distance(*c, poly) <= self.half)
+                .any(|(r, b)| bounds_meet(b, &pb, 0.0) && polygons_intersect(r, poly))
+            || self.discs.iter().any(|c| {
+                bounds_meet(&[c[0], c[1], c[0], c[1]], &pb, self.half)
+                    && point_ring_distance(*c, poly) <= self.half
+            })
     }
 }
 

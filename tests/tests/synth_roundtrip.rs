@@ -127,6 +127,25 @@ fn map_reader_reproduces_lane_graph_and_geometry() {
             sig, mt.signalised_connectors,
             "{location}: signalised connectors"
         );
+        // Each signalised connector names its stop lines (`traffic_light_stop_line_fids`), and
+        // every one is a `stop_polygons` row; unsignalised connectors name none.
+        for c in &m.connectors {
+            assert_eq!(
+                c.has_traffic_light,
+                !c.stop_line_fids.is_empty(),
+                "connector {}",
+                c.fid
+            );
+            for f in &c.stop_line_fids {
+                assert!(
+                    m.polygons
+                        .iter()
+                        .any(|p| p.kind == carp_ingest::map::PolygonKind::StopLine && p.fid == *f),
+                    "{location}: connector {} names stop line {f}, which is not a stop polygon",
+                    c.fid
+                );
+            }
+        }
         let mut rbs: Vec<i64> = m.roadblocks.iter().map(|r| r.fid).collect();
         rbs.sort();
         assert_eq!(rbs, mt.roadblocks);

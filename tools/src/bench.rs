@@ -363,8 +363,9 @@ fn read_json_maybe_gz(path: &Path) -> Result<serde_json::Value> {
     serde_json::from_str(&text).with_context(|| format!("{}: JSON", path.display()))
 }
 
-/// Closed loop: carp's wall time per scenario (simulation + CLS-NR metrics, one thread) for
-/// the expert, IDM and constant-velocity planners on the devkit fixture's scenarios, beside the
+/// Closed loop: carp's wall time per scenario (simulation + CLS metrics, one thread) for
+/// the expert, IDM and constant-velocity planners, with log-replayed (CLS-NR) and IDM (CLS-R)
+/// agents, on the devkit fixture's scenarios, beside the
 /// devkit's own per-scenario times recorded in the fixture (`sim_seconds + metric_seconds` of
 /// `scripts/devkit/closed_loop.py simulate`) for the runs the devkit completed.
 fn bench_closed_loop(a: &BenchArgs) -> Result<()> {
@@ -395,14 +396,29 @@ fn bench_closed_loop(a: &BenchArgs) -> Result<()> {
         .iter()
         .map(|(k, m)| (k.as_str(), carp_sim::map_query::MapQuery::new(m)))
         .collect();
-    let cfg = SimConfig::default();
     let scenarios = fx["scenarios"]
         .as_array()
         .context("fixture: no scenarios")?;
-    for planner in ["expert", "idm", "cv"] {
+    let runs: [(&str, &str, &'static str); 6] = [
+        ("nr", "expert", "closed loop per scenario (expert)"),
+        ("nr", "idm", "closed loop per scenario (idm)"),
+        ("nr", "cv", "closed loop per scenario (cv)"),
+        (
+            "r",
+            "expert",
+            "closed loop per scenario (expert, IDM agents)",
+        ),
+        ("r", "idm", "closed loop per scenario (idm, IDM agents)"),
+        ("r", "cv", "closed loop per scenario (cv, IDM agents)"),
+    ];
+    for (mode, planner, name) in runs {
+        let cfg = SimConfig {
+            reactive: (mode == "r").then(carp_sim::idm_agents::IdmAgentsConfig::default),
+            ..SimConfig::default()
+        };
         let (mut carp, mut devkit, mut n) = (0.0, 0.0, 0usize);
         for sc in scenarios {
-            let run = &sc["runs"][format!("nr/{planner}")];
+            let run = &sc["runs"][format!("{mode}/{planner}")];
             let (Some(ds), Some(dm)) =
                 (run["sim_seconds"].as_f64(), run["metric_seconds"].as_f64())
             else {
@@ -438,11 +454,6 @@ fn bench_closed_loop(a: &BenchArgs) -> Result<()> {
             continue;
         }
         let (c, d) = (carp / n as f64, devkit / n as f64);
-        let name: &'static str = match planner {
-            "expert" => "closed loop per scenario (expert)",
-            "idm" => "closed loop per scenario (idm)",
-            _ => "closed loop per scenario (cv)",
-        };
         print_line(
             &Line {
                 name,

@@ -15,6 +15,79 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// The agents of a reactive run's history (`closed_loop.py` `agent_rows`: `[track_token, type,
+/// x, y, heading, length, width, vx, vy]` per object) as metric boxes; objects whose token
+/// is not a track of `log` are an error.
+pub fn devkit_agent_rows(
+    log: &LogData,
+    rows: &serde_json::Value,
+) -> Result<Vec<Vec<carp_sim::metrics::AgentBox>>> {
+    let by_token: BTreeMap<String, u32> = log
+        .tracks
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (t.token.hex(), i as u32))
+        .collect();
+    let mut out = Vec::new();
+    for it in rows.as_array().context("agents: not a list")? {
+        let mut v = Vec::new();
+        for a in it.as_array().context("agents: iteration not a list")? {
+            let f = |i: usize| a[i].as_f64().with_context(|| format!("agent field {i}"));
+            let token = a[0].as_str().context("agent token")?;
+            let track = *by_token
+                .get(token)
+                .with_context(|| format!("agent {token} is no track of {}", log.meta.log_name))?;
+            let category = carp_ingest::log::Category::from_name(a[1].as_str().unwrap_or(""))
+                .with_context(|| format!("agent {token}: unknown type {}", a[1]))?;
+            v.push(carp_sim::metrics::AgentBox {
+                track,
+                category,
+                bx: carp_sim::geometry::OrientedBox {
+                    x: f(2)?,
+                    y: f(3)?,
+                    heading: f(4)?,
+                    length: f(5)?,
+                    width: f(6)?,
+                },
+                speed: f(7)?.hypot(f(8)?),
+            });
+        }
+        out.push(v);
+    }
+    Ok(out)
+}
+
+/// carp's own simulation of a scenario with a baseline planner (`expert`, `idm`, `cv`).
+fn carp_simulate(
+    log: &LogData,
+    q: &MapQuery<'_>,
+    spec: &ScenarioSpec,
+    name: &str,
+    cfg: &SimConfig,
+) -> Result<carp_sim::ScenarioResult> {
+    Ok(match name {
+        "expert" => simulate(log, q, spec, &mut carp_sim::planners::log_replay, cfg)?,
+        "cv" => simulate(
+            log,
+            q,
+            spec,
+            &mut carp_sim::planners::constant_velocity,
+            cfg,
+        )?,
+        _ => {
+            let mut p =
+                carp_sim::planners::IdmPlanner::new(carp_sim::planners::IdmConfig::default());
+            simulate(
+                log,
+                q,
+                spec,
+                &mut |i: &carp_sim::PlannerInput<'_>| p.plan(i),
+                cfg,
+            )?
+        }
+    })
+}
+
 /// Arguments of `carp eval devkit-parity`.
 #[derive(Args)]
 pub struct DevkitParityArgs {
@@ -118,7 +191,11 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
     let mut export = Vec::new();
     let mut carp_secs = Vec::new();
     let mut ols_secs = (0.0f64, 0.0f64, 0usize);
-    println!("scenario | planner | devkit score | carp metrics on the same rollout");
+    // Per run key: (runs, devkit score sum, carp's own simulation's score sum).
+    let mut sims: BTreeMap<String, (usize, f64, f64)> = BTreeMap::new();
+    println!(
+        "scenario | run | devkit score | carp metrics on the devkit's rollout | carp's own simulation"
+    );
     for sc in fx["scenarios"]
         .as_array()
         .context("fixture: no scenarios")?
@@ -158,17 +235,40 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
                 .collect::<Result<_>>()?;
             // The devkit's history holds N−1 iterations; score as many of the given states.
             let ego = &ego[..ego.len().min(frames.len() - 1)];
-            let agents: Vec<_> = frames[..ego.len()]
-                .iter()
-                .map(|&f| frame_agents(log, f))
-                .collect();
+            // Reactive runs: the devkit's IDM agents as its history holds them.
+            let reactive = key.strip_prefix("r/");
+            let agents: Vec<_> = match reactive {
+                Some(_) => devkit_agent_rows(log, &run["agents"])?,
+                None => frames[..ego.len()]
+                    .iter()
+                    .map(|&f| frame_agents(log, f))
+                    .collect(),
+            };
+            let agents = &agents[..agents.len().min(ego.len())];
             let rep = evaluate(&MetricInput {
                 map: &q,
                 params: VehicleParams::PACIFICA,
                 ego,
                 expert: &expert,
-                agents: &agents,
+                agents,
             });
+            // carp's own simulation of the same run (mode and planner).
+            let own = match reactive.or(key.strip_prefix("nr/")) {
+                Some(p) => {
+                    let c = SimConfig {
+                        reactive: reactive
+                            .map(|_| carp_sim::idm_agents::IdmAgentsConfig::default()),
+                        ..cfg
+                    };
+                    let r = carp_simulate(log, &q, &spec, p, &c)?;
+                    let e = sims.entry(key.clone()).or_default();
+                    e.0 += 1;
+                    e.1 += run["score"].as_f64().unwrap_or(f64::NAN);
+                    e.2 += r.cls;
+                    r.cls
+                }
+                None => f64::NAN,
+            };
             let mut diffs = Vec::new();
             for (m, v) in metric_map(&rep.scores) {
                 let dv = run["metrics"][m].as_f64().unwrap_or(f64::NAN);
@@ -182,7 +282,7 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
                 }
             }
             println!(
-                "{} {} | {key} | {:.4} | carp {:.4} | {}",
+                "{} {} | {key} | {:.4} | carp {:.4} | carp sim {own:.4} | {}",
                 sc["scenario_type"].as_str().unwrap_or(""),
                 &token[..8],
                 run["score"].as_f64().unwrap_or(f64::NAN),
@@ -198,30 +298,7 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
             let mut runs = serde_json::Map::new();
             for name in ["expert", "idm", "cv"] {
                 let t = Instant::now();
-                let r = match name {
-                    "expert" => {
-                        simulate(log, &q, &spec, &mut carp_sim::planners::log_replay, &cfg)?
-                    }
-                    "cv" => simulate(
-                        log,
-                        &q,
-                        &spec,
-                        &mut carp_sim::planners::constant_velocity,
-                        &cfg,
-                    )?,
-                    _ => {
-                        let mut p = carp_sim::planners::IdmPlanner::new(
-                            carp_sim::planners::IdmConfig::default(),
-                        );
-                        simulate(
-                            log,
-                            &q,
-                            &spec,
-                            &mut |i: &carp_sim::PlannerInput<'_>| p.plan(i),
-                            &cfg,
-                        )?
-                    }
-                };
+                let r = carp_simulate(log, &q, &spec, name, &cfg)?;
                 carp_secs.push(t.elapsed().as_secs_f64());
                 let rows: Vec<serde_json::Value> = r
                     .ego
@@ -260,6 +337,16 @@ pub fn run(a: DevkitParityArgs) -> Result<()> {
     );
     for (m, (n, d)) in &per_metric {
         println!("  {m}: {n} differ (max |diff| {d:.4})");
+    }
+    println!(
+        "| run | scenarios | devkit mean score | carp simulation mean score |\n|---|---|---|---|"
+    );
+    for (k, (n, dk, cs)) in &sims {
+        println!(
+            "| {k} | {n} | {:.4} | {:.4} |",
+            dk / *n as f64,
+            cs / *n as f64
+        );
     }
     if ols_secs.2 > 0 {
         println!(

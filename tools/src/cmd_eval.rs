@@ -78,6 +78,10 @@ pub struct ClosedLoopArgs {
     /// set (ego replays the log; ADE / FDE / AHE / FHE / miss rate at 3, 5, 8 s): `ols.md`.
     #[arg(long)]
     pub ols: bool,
+    /// Also run every planner with reactive agents, the devkit's IDM agents (CLS-R, same
+    /// metrics and weights): `summary_reactive.md` and `<planner>-reactive.csv/.arrow`.
+    #[arg(long)]
+    pub reactive: bool,
 }
 
 impl ClosedLoopArgs {
@@ -398,9 +402,6 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
         None => None,
     };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let mut table = String::from(
-        "| planner | scenarios | CLS-NR | S-CR | S-Area | S-PR | S-Dir | EP | TTC | Speed | S-Comfort |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
-    );
     let mut names: Vec<&str> = a
         .planners
         .split(',')
@@ -410,34 +411,27 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
     if model.is_some() && !names.contains(&"model") {
         names.push("model");
     }
-    for &name in &names {
-        let (ok, failed) = sc.simulate(name, &cfg, model.as_ref())?;
-        if let Some(dir) = &a.mcap_dir {
-            sc.export_rollouts(dir, name, &ok, &cfg)?;
-        }
-        let csv = a.out.join(format!("{name}.csv"));
-        let f =
-            std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?;
-        write_csv(&ok, std::io::BufWriter::new(f))?;
-        write_arrow(&ok, &a.out.join(format!("{name}.arrow")))?;
-        let mean = |f: &dyn Fn(&ScenarioResult) -> f64| -> f64 {
-            ok.iter().map(f).sum::<f64>() / ok.len().max(1) as f64
-        };
-        let (cls, cr, area, pr, comfort) = columns(&ok);
-        table.push_str(&format!(
-            "| {name} | {} | {cls:.4} | {cr:.3} | {area:.3} | {pr:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {comfort:.3} |\n",
-            ok.len(),
-            mean(&|r| r.report.scores.driving_direction_compliance),
-            mean(&|r| r.report.scores.ego_progress_along_expert_route),
-            mean(&|r| r.report.scores.time_to_collision_within_bound),
-            mean(&|r| r.report.scores.speed_limit_compliance),
-        ));
-        if failed > 0 {
-            eprintln!("  {name}: {failed} scenario(s) skipped");
-        }
-    }
+    let table = score_table(&sc, &names, &cfg, model.as_ref(), &a, "", "CLS-NR")?;
     std::fs::write(a.out.join("summary.md"), &table)?;
     print!("{table}");
+    if a.reactive {
+        let cfg_r = SimConfig {
+            reactive: Some(carp_sim::idm_agents::IdmAgentsConfig::default()),
+            ..cfg
+        };
+        let t = score_table(
+            &sc,
+            &names,
+            &cfg_r,
+            model.as_ref(),
+            &a,
+            "-reactive",
+            "CLS-R",
+        )?;
+        std::fs::write(a.out.join("summary_reactive.md"), &t)?;
+        println!("reactive agents (the devkit's IDM agents, CLS-R):");
+        print!("{t}");
+    }
     if a.ols {
         let mut t = String::from(
             "| planner | scenarios | OLS | ADE@8 [m] | FDE@8 [m] | AHE@8 [rad] | FHE@8 [rad] | miss@8 | S-ADE | S-FDE | S-AHE | S-FHE | S-miss |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
@@ -455,6 +449,51 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
     }
     println!("  per-scenario CSV and summary.md in {}", a.out.display());
     Ok(())
+}
+
+/// Simulates every planner with `cfg` and writes `<planner><suffix>.csv/.arrow`; returns the
+/// markdown table of the paper's columns (`score` names the scenario score column).
+fn score_table(
+    sc: &Scenarios,
+    names: &[&str],
+    cfg: &SimConfig,
+    model: Option<&crate::model_planner::ModelContext>,
+    a: &ClosedLoopArgs,
+    suffix: &str,
+    score: &str,
+) -> Result<String> {
+    let mut table = format!(
+        "| planner | scenarios | {score} | S-CR | S-Area | S-PR | S-Dir | EP | TTC | Speed | S-Comfort |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for &name in names {
+        let (ok, failed) = sc.simulate(name, cfg, model)?;
+        if let Some(dir) = &a.mcap_dir
+            && suffix.is_empty()
+        {
+            sc.export_rollouts(dir, name, &ok, cfg)?;
+        }
+        let csv = a.out.join(format!("{name}{suffix}.csv"));
+        let f =
+            std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?;
+        write_csv(&ok, std::io::BufWriter::new(f))?;
+        write_arrow(&ok, &a.out.join(format!("{name}{suffix}.arrow")))?;
+        let mean = |f: &dyn Fn(&ScenarioResult) -> f64| -> f64 {
+            ok.iter().map(f).sum::<f64>() / ok.len().max(1) as f64
+        };
+        let (cls, cr, area, pr, comfort) = columns(&ok);
+        table.push_str(&format!(
+            "| {name} | {} | {cls:.4} | {cr:.3} | {area:.3} | {pr:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {comfort:.3} |\n",
+            ok.len(),
+            mean(&|r| r.report.scores.driving_direction_compliance),
+            mean(&|r| r.report.scores.ego_progress_along_expert_route),
+            mean(&|r| r.report.scores.time_to_collision_within_bound),
+            mean(&|r| r.report.scores.speed_limit_compliance),
+        ));
+        if failed > 0 {
+            eprintln!("  {name}: {failed} scenario(s) skipped");
+        }
+    }
+    Ok(table)
 }
 
 /// One row of the OLS table: the mean over scenarios of the OLS score, the 8 s errors and the
