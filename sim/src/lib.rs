@@ -1,7 +1,7 @@
-//! carp-sim: closed-loop evaluation. Non-reactive log-replay simulation with an LQR tracker on a
-//! kinematic bicycle model, baseline planners and the nuPlan CLS metrics (nuplan-format §3.2,
-//! §5), plus the 2-D geometry helpers shared with carp-train. Plain f64 code, no tensors, so
-//! tools and tests use it without burn.
+//! carp-sim: closed-loop evaluation. Simulation with an LQR tracker on a kinematic bicycle
+//! model, log-replayed (CLS-NR) or IDM (CLS-R) agents, baseline planners and the nuPlan CLS
+//! metrics (nuplan-format §3.2, §5), plus the 2-D geometry helpers shared with carp-train.
+//! Plain f64 code, no tensors, so tools and tests use it without burn.
 
 pub mod controller;
 pub mod error;

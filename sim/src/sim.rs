@@ -1,7 +1,7 @@
-//! Non-reactive log-replay closed-loop simulation of one scenario (nuplan-format §3.2, §5.1):
-//! window tag − 3 s … tag + 12 s at 10 Hz (every 2nd lidar_pc), ego initialised from the log,
-//! the planner queried at 10 Hz (or 1 Hz), its trajectory tracked by the LQR on the bicycle
-//! model, agents replayed from the log, then the CLS metrics.
+//! Closed-loop simulation of one scenario (nuplan-format §3.2, §5.1): window tag − 3 s …
+//! tag + 12 s at 10 Hz (every 2nd lidar_pc), ego initialised from the log, the planner queried
+//! at 10 Hz (or 1 Hz), its trajectory tracked by the LQR on the bicycle model, agents replayed
+//! from the log (CLS-NR) or simulated as the devkit's IDM agents (CLS-R), then the CLS metrics.
 
 use carp_ingest::log::{LogData, TrafficLight};
 use rayon::prelude::*;
