@@ -42,6 +42,41 @@ pub struct Experience {
     pub reward: Vec<f32>,
     /// Positive-mode view spec.
     pub spec: ViewSpec,
+    /// What the sampled rollouts did (issue 11 RL diagnostics).
+    pub stats: RolloutStats,
+}
+
+/// Diagnostics of one batch of sampled pi_old rollouts, logged with the PPO losses.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RolloutStats {
+    /// Fraction of rollout steps whose ego box overlaps a predicted agent.
+    pub collision_rate: f32,
+    /// Fraction of rollout steps whose footprint leaves the drivable area.
+    pub offroad_rate: f32,
+    /// Mean displacement error to the expert over valid steps, m.
+    pub displacement_m: f32,
+    /// Mean longitudinal position of the last rollout pose in the anchor frame, m.
+    pub progress_m: f32,
+    /// Mean policy standard deviation (exp of the log-std head) over steps and action dims.
+    pub policy_std: f32,
+    /// Explained variance of the value head on the GAE returns, 1 − Var(R − V) / Var(R).
+    pub value_explained_var: f32,
+}
+
+/// `1 − Var(ret − values) / Var(ret)` (0 when the returns do not vary).
+pub fn explained_variance(values: &[f32], ret: &[f32]) -> f32 {
+    let n = ret.len().max(1) as f64;
+    let var = |x: &mut dyn Iterator<Item = f64>| {
+        let v: Vec<f64> = x.collect();
+        let m = v.iter().sum::<f64>() / n;
+        v.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / n
+    };
+    let vr = var(&mut ret.iter().map(|&r| r as f64));
+    if vr <= 1e-12 {
+        return 0.0;
+    }
+    let vd = var(&mut ret.iter().zip(values).map(|(&r, &v)| (r - v) as f64));
+    (1.0 - vd / vr) as f32
 }
 
 /// Rolls out `old` (a no-grad snapshot) on the plain-device batch and scores it.
@@ -80,6 +115,7 @@ pub fn collect(
     let mut poses = vec![0.0; b * steps * 3];
     let mut logp = vec![0.0; b * steps];
     let mut values = vec![0.0; b * steps];
+    let (mut std_sum, mut std_n) = (0.0f64, 0usize);
     for t in 0..steps {
         let o = &ro.outputs[t];
         let lp = to_vec(log_prob(
@@ -88,6 +124,10 @@ pub fn collect(
             o.log_std.clone(),
         ));
         let v = to_vec(o.value.clone());
+        for ls in to_vec(o.log_std.clone()) {
+            std_sum += (ls as f64).exp();
+            std_n += 1;
+        }
         let a = to_vec(ro.actions[t].clone());
         let p = to_vec(ro.poses[t].clone());
         for s in 0..b {
@@ -115,6 +155,24 @@ pub fn collect(
         cfg.ppo.gamma as f32,
         cfg.ppo.gae_lambda as f32,
     );
+    let frac = |x: &[bool]| x.iter().filter(|&&c| c).count() as f32 / x.len().max(1) as f32;
+    let disp: Vec<f32> = r
+        .displacement
+        .iter()
+        .copied()
+        .filter(|d| *d > 0.0)
+        .collect();
+    let stats = RolloutStats {
+        collision_rate: frac(&r.collision),
+        offroad_rate: frac(&r.offroad),
+        displacement_m: disp.iter().sum::<f32>() / disp.len().max(1) as f32,
+        progress_m: (0..b)
+            .map(|s| poses[(s * steps + steps - 1) * 3])
+            .sum::<f32>()
+            / b.max(1) as f32,
+        policy_std: (std_sum / std_n.max(1) as f64) as f32,
+        value_explained_var: explained_variance(&values, &ret),
+    };
     if cfg.ppo.normalize_advantages {
         crate::ppo::normalize(&mut adv);
     }
@@ -126,6 +184,7 @@ pub fn collect(
         ret,
         reward: r.reward,
         spec,
+        stats,
     }
 }
 
@@ -227,12 +286,31 @@ pub fn ppo_values(parts: PpoParts, exp: &Experience) -> LossValues {
             "reward_mean",
             exp.reward.iter().sum::<f32>() / exp.reward.len().max(1) as f32,
         ),
+        ("rollout_collision_rate", exp.stats.collision_rate),
+        ("rollout_offroad_rate", exp.stats.offroad_rate),
+        ("rollout_displacement_m", exp.stats.displacement_m),
+        ("rollout_progress_m", exp.stats.progress_m),
+        ("policy_std", exp.stats.policy_std),
+        ("value_explained_var", exp.stats.value_explained_var),
     ]
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn explained_variance_by_hand() {
+        let ret = [1.0, 2.0, 3.0, 6.0];
+        assert!((explained_variance(&ret, &ret) - 1.0).abs() < 1e-6);
+        // A constant prediction explains nothing, whatever the constant.
+        assert!(explained_variance(&[3.0; 4], &ret).abs() < 1e-6);
+        assert!(explained_variance(&[-7.0; 4], &ret).abs() < 1e-6);
+        // Residuals (0, 0, 0, 2) around their mean 0.5: Var 0.75; Var(ret) = 3.5.
+        let v = [1.0, 2.0, 3.0, 4.0];
+        assert!((explained_variance(&v, &ret) - (1.0 - 0.75 / 3.5)).abs() < 1e-6);
+        assert_eq!(explained_variance(&[0.0; 3], &[2.0; 3]), 0.0);
+    }
     use crate::il::frozen_predictions;
     use crate::testkit;
     use burn::module::Module;
