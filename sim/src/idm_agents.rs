@@ -33,8 +33,8 @@ use carp_ingest::log::{Category, LogData, TrafficLight};
 use carp_ingest::map::{Point2, PolygonKind, TrafficLightStatus};
 
 use crate::geometry::{
-    OrientedBox, point_at_arc_length, point_ring_distance, polygon_distance, polygons_intersect,
-    polyline_length, project_onto_polyline,
+    OrientedBox, point_at_arc_length, point_ring_distance, points_bounds, polygon_distance,
+    polygons_intersect, polyline_length, project_onto_polyline,
 };
 use crate::map_query::{LaneRef, MapQuery};
 use crate::metrics::AgentBox;
@@ -109,25 +109,6 @@ struct Shape {
     bounds: [f64; 4],
 }
 
-fn ring_bounds(r: &[Point2]) -> [f64; 4] {
-    r.iter().fold(
-        [
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        ],
-        |b, p| {
-            [
-                b[0].min(p[0]),
-                b[1].min(p[1]),
-                b[2].max(p[0]),
-                b[3].max(p[1]),
-            ]
-        },
-    )
-}
-
 fn bounds_gap(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     let dx = (b[0] - a[2]).max(a[0] - b[2]).max(0.0);
     let dy = (b[1] - a[3]).max(a[1] - b[3]).max(0.0);
@@ -148,7 +129,7 @@ impl Shape {
     }
 
     fn push(&mut self, ring: Vec<Point2>) {
-        let b = ring_bounds(&ring);
+        let b = points_bounds(&ring);
         self.bounds = [
             self.bounds[0].min(b[0]),
             self.bounds[1].min(b[1]),
@@ -512,21 +493,8 @@ pub struct IdmAgents {
 fn log_boxes(log: &LogData, frame: usize) -> impl Iterator<Item = AgentBox> + '_ {
     let mut rows: Vec<&carp_ingest::log::TrackedBox> = log.boxes_of(frame).iter().collect();
     rows.sort_by_key(|b| b.row);
-    rows.into_iter().filter_map(|b| {
-        let tr = log.tracks.get(b.track as usize)?;
-        Some(AgentBox {
-            track: b.track,
-            category: tr.category,
-            bx: OrientedBox {
-                x: b.x,
-                y: b.y,
-                heading: b.yaw,
-                length: b.length,
-                width: b.width,
-            },
-            speed: b.vx.hypot(b.vy),
-        })
-    })
+    rows.into_iter()
+        .filter_map(|b| crate::sim::box_agent(log, b))
 }
 
 impl IdmAgents {

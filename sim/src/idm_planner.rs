@@ -27,7 +27,8 @@ use carp_ingest::log::Category;
 use carp_ingest::map::{MapModel, Point2, TrafficLightStatus};
 
 use crate::geometry::{
-    OrientedBox, point_in_polygon, point_ring_distance, polygon_distance, polygons_intersect,
+    OrientedBox, point_in_polygon, point_ring_distance, points_bounds, polygon_distance,
+    polygons_intersect,
 };
 use crate::map_query::LaneRef;
 use crate::path::{InterpolatedPath, discrete_path};
@@ -115,26 +116,6 @@ struct Corridor {
     bounds: [f64; 4],
 }
 
-/// Axis-aligned bounds `[min x, min y, max x, max y]` of points.
-fn bounds_of(pts: &[Point2]) -> [f64; 4] {
-    pts.iter().fold(
-        [
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        ],
-        |b, p| {
-            [
-                b[0].min(p[0]),
-                b[1].min(p[1]),
-                b[2].max(p[0]),
-                b[3].max(p[1]),
-            ]
-        },
-    )
-}
-
 /// True iff two bounds overlap or touch after growing `a` by `pad`.
 fn bounds_meet(a: &[f64; 4], b: &[f64; 4], pad: f64) -> bool {
     a[0] - pad <= b[2] && b[0] <= a[2] + pad && a[1] - pad <= b[3] && b[1] <= a[3] + pad
@@ -170,13 +151,13 @@ impl Corridor {
             .collect();
         let rects: Vec<([Point2; 4], [f64; 4])> = rects
             .into_iter()
-            .map(|r: [Point2; 4]| (r, bounds_of(&r)))
+            .map(|r: [Point2; 4]| (r, points_bounds(&r)))
             .collect();
         let discs: Vec<Point2> = segs.iter().skip(1).map(|s| s.0).collect();
         let mut all: Vec<Point2> = footprint.to_vec();
         all.extend(rects.iter().flat_map(|r| r.0));
-        let mut bounds = bounds_of(&all);
-        let d = bounds_of(&discs);
+        let mut bounds = points_bounds(&all);
+        let d = points_bounds(&discs);
         if !discs.is_empty() {
             bounds = [
                 bounds[0].min(d[0] - half),
@@ -195,7 +176,7 @@ impl Corridor {
     }
 
     fn intersects(&self, poly: &[Point2]) -> bool {
-        let pb = bounds_of(poly);
+        let pb = points_bounds(poly);
         if !bounds_meet(&self.bounds, &pb, 0.0) {
             return false;
         }

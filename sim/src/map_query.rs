@@ -6,7 +6,8 @@
 use carp_ingest::map::{MapModel, Point2, Polygon};
 
 use crate::geometry::{
-    point_in_polygon, point_polygon_distance, polygon_bounds, project_onto_polyline, wrap_angle,
+    point_in_polygon, point_polygon_distance, points_bounds, polygon_bounds, project_onto_polyline,
+    wrap_angle,
 };
 
 /// A lane or lane connector, by fid.
@@ -53,22 +54,7 @@ impl<'a> MapQuery<'a> {
     /// of `points` (e.g. a scenario's expert path), so point queries on a city-sized map scan a
     /// few hundred elements. Lookups by fid still see the whole map.
     pub fn around(map: &'a MapModel, points: &[Point2], margin: f64) -> Self {
-        let b = points.iter().fold(
-            [
-                f64::INFINITY,
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-                f64::NEG_INFINITY,
-            ],
-            |b, p| {
-                [
-                    b[0].min(p[0]),
-                    b[1].min(p[1]),
-                    b[2].max(p[0]),
-                    b[3].max(p[1]),
-                ]
-            },
-        );
+        let b = points_bounds(points);
         Self::build(
             map,
             Some([b[0] - margin, b[1] - margin, b[2] + margin, b[3] + margin]),

@@ -175,26 +175,29 @@ pub fn expert_state(log: &LogData, frame: usize, t: f64) -> VehicleState {
     }
 }
 
+/// A log box as a metric box (`None` when its track index is out of range).
+pub fn box_agent(log: &LogData, b: &carp_ingest::log::TrackedBox) -> Option<AgentBox> {
+    let tr = log.tracks.get(b.track as usize)?;
+    Some(AgentBox {
+        track: b.track,
+        category: tr.category,
+        bx: OrientedBox {
+            x: b.x,
+            y: b.y,
+            heading: b.yaw,
+            length: b.length,
+            width: b.width,
+        },
+        speed: b.vx.hypot(b.vy),
+    })
+}
+
 /// Agents of a log frame as metric boxes, in track order.
 pub fn frame_agents(log: &LogData, frame: usize) -> Vec<AgentBox> {
     let mut v: Vec<AgentBox> = log
         .boxes_of(frame)
         .iter()
-        .filter_map(|b| {
-            let tr = log.tracks.get(b.track as usize)?;
-            Some(AgentBox {
-                track: b.track,
-                category: tr.category,
-                bx: OrientedBox {
-                    x: b.x,
-                    y: b.y,
-                    heading: b.yaw,
-                    length: b.length,
-                    width: b.width,
-                },
-                speed: b.vx.hypot(b.vy),
-            })
-        })
+        .filter_map(|b| box_agent(log, b))
         .collect();
     v.sort_by_key(|a| a.track);
     v

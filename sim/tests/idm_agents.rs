@@ -4,37 +4,10 @@
 mod common;
 
 use carp_ingest::log::{Category, EgoState};
-use carp_ingest::map::{Lane, MapModel, Roadblock};
 use carp_sim::idm_agents::{IdmAgents, IdmAgentsConfig};
 use carp_sim::map_query::MapQuery;
 use carp_sim::{VehicleParams, VehicleState};
-use common::{make_log, strip};
-
-/// Lane 1 (roadblock 10) east along y = 0 from x = −50 to 400, its baseline sampled every
-/// metre as nuPlan's are, 4 m wide, limit 15 m/s.
-fn dense_straight_map() -> MapModel {
-    let centerline: Vec<[f64; 2]> = (0..=450).map(|k| [-50.0 + k as f64, 0.0]).collect();
-    let polygon = strip(&[[-50.0, 0.0], [400.0, 0.0]], 2.0);
-    let mut m = MapModel {
-        lanes: vec![Lane {
-            fid: 1,
-            roadblock_fid: 10,
-            centerline,
-            polygon: polygon.clone(),
-            speed_limit_mps: Some(15.0),
-            ..Default::default()
-        }],
-        roadblocks: vec![Roadblock {
-            fid: 10,
-            polygon,
-            lane_fids: vec![1],
-            ..Default::default()
-        }],
-        ..Default::default()
-    };
-    m.rebuild_lookups();
-    m
-}
+use common::{dense_straight_map, make_log};
 
 fn ego_at(x: f64) -> VehicleState {
     VehicleState {

@@ -161,8 +161,13 @@ fn metric_map(s: &MetricScores) -> BTreeMap<&'static str, f64> {
     ])
 }
 
-/// Scores the ego rows of a devkit run with carp's metrics; returns (metric scores, scenario score).
-fn carp_scores(c: &Case<'_>, rows: &[serde_json::Value]) -> (BTreeMap<&'static str, f64>, f64) {
+/// Scores the ego rows of a devkit run with carp's metrics against `agents` (default: the log's
+/// boxes, non-reactive); returns (metric scores, scenario score).
+fn carp_scores(
+    c: &Case<'_>,
+    rows: &[serde_json::Value],
+    agents: Option<Vec<Vec<carp_sim::metrics::AgentBox>>>,
+) -> (BTreeMap<&'static str, f64>, f64) {
     // The devkit's history holds N−1 iterations; score as many of the given states.
     let ego: Vec<VehicleState> = rows
         .iter()
@@ -180,17 +185,19 @@ fn carp_scores(c: &Case<'_>, rows: &[serde_json::Value]) -> (BTreeMap<&'static s
             )
         })
         .collect();
-    let agents: Vec<_> = c.frames[..ego.len()]
-        .iter()
-        .map(|&f| frame_agents(c.log, f))
-        .collect();
+    let agents = agents.unwrap_or_else(|| {
+        c.frames[..ego.len()]
+            .iter()
+            .map(|&f| frame_agents(c.log, f))
+            .collect()
+    });
     let q = MapQuery::new(c.map);
     let rep = evaluate(&MetricInput {
         map: &q,
         params: VehicleParams::PACIFICA,
         ego: &ego,
         expert: &expert,
-        agents: &agents,
+        agents: &agents[..agents.len().min(ego.len())],
     });
     (metric_map(&rep.scores), rep.scores.cls())
 }
@@ -208,7 +215,7 @@ fn compare_metrics(fixture: &serde_json::Value) -> (usize, Vec<String>) {
                 continue;
             }
             let rows = run["ego"].as_array().unwrap();
-            let (mine, score) = carp_scores(&c, rows);
+            let (mine, score) = carp_scores(&c, rows, None);
             for (name, v) in &mine {
                 let dv = run["metrics"][*name].as_f64().unwrap();
                 checked += 1;
@@ -305,8 +312,18 @@ const PLANNERS: [(&str, Planner); 3] = [
     ("cv", || Box::new(carp_sim::planners::constant_velocity)),
 ];
 
-/// carp's simulation of one fixture scenario with one planner.
+/// carp's simulation of one fixture scenario with one planner, log-replayed agents.
 fn carp_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_sim::ScenarioResult {
+    carp_run_with(c, sc, p, &SimConfig::default())
+}
+
+/// carp's simulation of one fixture scenario with one planner and `cfg`.
+fn carp_run_with(
+    c: &Case<'_>,
+    sc: &serde_json::Value,
+    p: Planner,
+    cfg: &SimConfig,
+) -> carp_sim::ScenarioResult {
     let token = sc["token"].as_str().unwrap();
     let frame = c
         .log
@@ -317,7 +334,27 @@ fn carp_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_sim::Scena
     let spec = ScenarioSpec::at_frame(c.log, frame, sc["scenario_type"].as_str().unwrap());
     let q = MapQuery::new(c.map);
     let mut planner = p();
-    carp_sim::simulate(c.log, &q, &spec, &mut *planner, &SimConfig::default()).unwrap()
+    carp_sim::simulate(c.log, &q, &spec, &mut *planner, cfg).unwrap()
+}
+
+/// "<scenario type> <token prefix>" of a fixture scenario.
+fn label(sc: &serde_json::Value) -> String {
+    format!(
+        "{} {}",
+        sc["scenario_type"].as_str().unwrap(),
+        &sc["token"].as_str().unwrap()[..8]
+    )
+}
+
+/// Largest rear-axle position gap between a fixture run's ego rows and carp's states.
+fn ego_gap(run: &serde_json::Value, ego: &[VehicleState]) -> f64 {
+    run["ego"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(ego)
+        .map(|(row, s)| (row[1].as_f64().unwrap() - s.x).hypot(row[2].as_f64().unwrap() - s.y))
+        .fold(0.0, f64::max)
 }
 
 /// Writes carp's rollouts of the fixture scenarios in the harness's input format to
@@ -385,20 +422,9 @@ fn sim_gaps(planner: &str) -> Vec<(String, f64, f64, f64)> {
             continue;
         }
         let r = carp_run(&c, sc, p);
-        let gap = run["ego"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .zip(&r.ego)
-            .map(|(row, s)| (row[1].as_f64().unwrap() - s.x).hypot(row[2].as_f64().unwrap() - s.y))
-            .fold(0.0, f64::max);
         out.push((
-            format!(
-                "{} {}",
-                sc["scenario_type"].as_str().unwrap(),
-                &sc["token"].as_str().unwrap()[..8]
-            ),
-            gap,
+            label(sc),
+            ego_gap(run, &r.ego),
             run["score"].as_f64().unwrap(),
             r.cls,
         ));
@@ -707,21 +733,11 @@ fn devkit_agents(c: &Case<'_>, rows: &serde_json::Value) -> Vec<Vec<carp_sim::me
 
 /// carp's simulation of one fixture scenario with reactive (IDM) agents.
 fn carp_reactive_run(c: &Case<'_>, sc: &serde_json::Value, p: Planner) -> carp_sim::ScenarioResult {
-    let token = sc["token"].as_str().unwrap();
-    let frame = c
-        .log
-        .frames
-        .iter()
-        .position(|f| f.token.hex() == token)
-        .unwrap();
-    let spec = ScenarioSpec::at_frame(c.log, frame, sc["scenario_type"].as_str().unwrap());
-    let q = MapQuery::new(c.map);
-    let mut planner = p();
     let cfg = SimConfig {
         reactive: Some(carp_sim::idm_agents::IdmAgentsConfig::default()),
         ..SimConfig::default()
     };
-    carp_sim::simulate(c.log, &q, &spec, &mut *planner, &cfg).unwrap()
+    carp_run_with(c, sc, p, &cfg)
 }
 
 /// Reactive runs of the fixture: (case label, planner, run json).
@@ -746,41 +762,17 @@ fn carp_metrics_on_devkit_reactive_rollouts_match_the_devkit() {
     let (mut checked, mut bad) = (0, Vec::new());
     for (sc, planner, run) in reactive_runs(&fx) {
         let c = case(d, sc);
-        let ego: Vec<VehicleState> = run["ego"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|r| row_state(r, c.t0))
-            .collect();
-        let expert: Vec<VehicleState> = c
-            .frames
-            .iter()
-            .map(|&f| {
-                expert_state(
-                    c.log,
-                    f,
-                    (c.log.frames[f].timestamp_us - c.t0) as f64 * 1e-6,
-                )
-            })
-            .collect();
         let agents = devkit_agents(&c, &run["agents"]);
-        let q = MapQuery::new(c.map);
-        let rep = evaluate(&MetricInput {
-            map: &q,
-            params: VehicleParams::PACIFICA,
-            ego: &ego,
-            expert: &expert,
-            agents: &agents,
-        });
+        let (mine, score) = carp_scores(&c, run["ego"].as_array().unwrap(), Some(agents));
         let label = format!("{} r/{planner}", &sc["token"].as_str().unwrap()[..8]);
-        for (name, v) in metric_map(&rep.scores) {
+        for (name, v) in mine {
             checked += 1;
             let dv = run["metrics"][name].as_f64().unwrap();
             if (v - dv).abs() > TOL {
                 bad.push(format!("{label} {name}: carp {v:.4} devkit {dv:.4}"));
             }
         }
-        let (s, ds) = (rep.scores.cls(), run["score"].as_f64().unwrap());
+        let (s, ds) = (score, run["score"].as_f64().unwrap());
         if (s - ds).abs() > TOL {
             bad.push(format!("{label} score: carp {s:.4} devkit {ds:.4}"));
         }
@@ -808,13 +800,7 @@ fn reactive_gaps(planner: &str) -> Vec<(String, f64, f64, usize, f64, f64)> {
         }
         let c = case(d, sc);
         let r = carp_reactive_run(&c, sc, p);
-        let ego_gap = run["ego"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .zip(&r.ego)
-            .map(|(row, s)| (row[1].as_f64().unwrap() - s.x).hypot(row[2].as_f64().unwrap() - s.y))
-            .fold(0.0, f64::max);
+        let ego_gap = ego_gap(run, &r.ego);
         let dk = devkit_agents(&c, &run["agents"]);
         let (mut agent_gap, mut missing) = (0.0f64, 0usize);
         for (i, dk_i) in dk.iter().enumerate() {
@@ -847,11 +833,7 @@ fn reactive_gaps(planner: &str) -> Vec<(String, f64, f64, usize, f64, f64)> {
             }
         }
         out.push((
-            format!(
-                "{} {}",
-                sc["scenario_type"].as_str().unwrap(),
-                &sc["token"].as_str().unwrap()[..8]
-            ),
+            label(sc),
             ego_gap,
             agent_gap,
             missing,

@@ -169,9 +169,10 @@ pub fn point_polygon_distance(p: Point2, poly: &Polygon) -> f64 {
     planar::dist_point_polygon(p, poly)
 }
 
-/// Axis-aligned bounds `[min_x, min_y, max_x, max_y]` of a polygon's exterior.
-pub fn polygon_bounds(poly: &Polygon) -> [f64; 4] {
-    poly.exterior.iter().fold(
+/// Axis-aligned bounds `[min_x, min_y, max_x, max_y]` of points (inverted infinities when
+/// empty, so they meet nothing).
+pub fn points_bounds(pts: &[Point2]) -> [f64; 4] {
+    pts.iter().fold(
         [
             f64::INFINITY,
             f64::INFINITY,
@@ -187,6 +188,11 @@ pub fn polygon_bounds(poly: &Polygon) -> [f64; 4] {
             ]
         },
     )
+}
+
+/// Axis-aligned bounds `[min_x, min_y, max_x, max_y]` of a polygon's exterior.
+pub fn polygon_bounds(poly: &Polygon) -> [f64; 4] {
+    points_bounds(&poly.exterior)
 }
 
 /// True iff the two simple polygons (vertex rings, open or closed) overlap or touch.

@@ -37,8 +37,17 @@ pub fn strip(line: &[Point2], half: f64) -> Polygon {
 
 /// Lane fid 1 (roadblock 10) along y = 0 from x = −50 to 400, 4 m wide, limit 15 m/s.
 pub fn straight_map() -> MapModel {
-    let centerline = vec![[-50.0, 0.0], [400.0, 0.0]];
-    let polygon = strip(&centerline, 2.0);
+    straight_map_with(vec![[-50.0, 0.0], [400.0, 0.0]])
+}
+
+/// [`straight_map`] with its baseline sampled every metre, as nuPlan's are (the devkit's IDM
+/// agents need more than two points).
+pub fn dense_straight_map() -> MapModel {
+    straight_map_with((0..=450).map(|k| [-50.0 + k as f64, 0.0]).collect())
+}
+
+fn straight_map_with(centerline: Vec<Point2>) -> MapModel {
+    let polygon = strip(&[[-50.0, 0.0], [400.0, 0.0]], 2.0);
     let mut m = MapModel {
         lanes: vec![Lane {
             fid: 1,
