@@ -585,7 +585,8 @@ pub struct EvalOptions {
 }
 
 /// Writes per-scenario closed-loop results as an Arrow IPC file (one row per scenario: log,
-/// token, type, CLS-NR and the eight metric scores), atomically.
+/// token, type, the scenario score — `cls_nr`, or `cls_r` for reactive runs — and the eight
+/// metric scores), atomically.
 pub fn write_arrow(results: &[ScenarioResult], path: &Path) -> Result<()> {
     use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray};
     use std::sync::Arc;
@@ -597,11 +598,16 @@ pub fn write_arrow(results: &[ScenarioResult], path: &Path) -> Result<()> {
             results.iter().map(f).collect::<Vec<_>>(),
         ))
     };
+    let score = if results.iter().any(|r| r.idm_build.is_some()) {
+        "cls_r"
+    } else {
+        "cls_nr"
+    };
     let batch = RecordBatch::try_from_iter([
         ("log_name", s(&|r| r.log_name.clone())),
         ("token", s(&|r| r.token.clone())),
         ("scenario_type", s(&|r| r.scenario_type.clone())),
-        ("cls_nr", x(&|r| r.cls)),
+        (score, x(&|r| r.cls)),
         (
             "no_ego_at_fault_collisions",
             x(&|r| r.report.scores.no_ego_at_fault_collisions),
