@@ -233,6 +233,7 @@ fn closed_loop_takes_a_devkit_filter_and_says_when_it_found_fewer() {
         "--max-scenarios",
         "5",
         "--ols",
+        "--reactive",
     ]);
     assert!(out.contains("2 scenarios"), "{out}");
     assert!(out.contains("fewer than the 5 asked"), "{out}");
@@ -242,6 +243,14 @@ fn closed_loop_takes_a_devkit_filter_and_says_when_it_found_fewer() {
     assert_eq!(rows.len(), 2, "{csv}");
     for t in &picked {
         assert!(csv.contains(t), "{t} not simulated:\n{csv}");
+    }
+    // `--reactive`: the same 2 scenarios again with the IDM agents (CLS-R), in their own files.
+    let r = std::fs::read_to_string(out_dir.join("summary_reactive.md")).unwrap();
+    assert!(r.contains("| CLS-R |"), "{r}");
+    for p in ["cv", "expert"] {
+        assert!(r.contains(&format!("| {p} | 2 |")), "{r}");
+        let csv = std::fs::read_to_string(out_dir.join(format!("{p}-reactive.csv"))).unwrap();
+        assert_eq!(csv.lines().count(), 3, "{csv}");
     }
     // `--ols`: both planners scored open loop on the same 2 scenarios; the log-replay expert
     // compared with its own log scores (almost) 1 in every column.
