@@ -86,6 +86,20 @@ pub struct OpenLoopReport {
     pub expert_collision_predicted: f64,
     /// Share of samples whose expert future overlaps a logged agent future (should be ~0).
     pub expert_collision_logged: f64,
+    /// Share of samples whose expert future has an at-fault collision (the devkit's classes,
+    /// [`rule_selector::Contact`]) with a predicted agent: what the selector's gate rejects.
+    pub expert_collision_predicted_at_fault: f64,
+    /// Share of samples whose expert footprint leaves the drivable raster at some step (the
+    /// selector's drivable gate applied to the ground truth).
+    pub expert_offroad: f64,
+    /// Share of samples whose expert future enters a red connector past its stop line (the
+    /// selector's red-light gate applied to the ground truth; should be ~0).
+    pub expert_runs_red: f64,
+    /// Share of samples where no candidate was safe (the selector's emergency stop).
+    pub emergency_stops: f64,
+    /// ADE/FDE of the rule selector's variants ([`SELECTOR_VARIANTS`] order): what its
+    /// collision gate and horizon cost against the ground truth, m.
+    pub selector_variants: Vec<(String, [f64; 2])>,
     /// Share of candidates ending on their own route (lateral consistency).
     pub lateral_consistency: f64,
     /// Share of candidates ending in their own longitudinal interval.
@@ -190,9 +204,19 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
             r.offroad_rate[0], r.offroad_rate[1], r.offroad_rate[2]
         );
         println!(
-            "  expert future colliding: with predicted agents {:.3}, with logged agents {:.3}",
-            r.expert_collision_predicted, r.expert_collision_logged
+            "  expert future colliding: with predicted agents {:.3} (at fault {:.3}), with logged agents {:.3}; expert off the drivable raster {:.3}",
+            r.expert_collision_predicted,
+            r.expert_collision_predicted_at_fault,
+            r.expert_collision_logged,
+            r.expert_offroad
         );
+        println!(
+            "  expert future entering a red connector {:.3}; emergency stops {:.3}",
+            r.expert_runs_red, r.emergency_stops
+        );
+        for (name, v) in &r.selector_variants {
+            println!("  selected, {name}  ADE {:.3} m  FDE {:.3} m", v[0], v[1]);
+        }
         println!(
             "  mode consistency: lateral {:.3}, longitudinal {:.3}",
             r.lateral_consistency, r.longitudinal_consistency
@@ -240,6 +264,16 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
     Ok(())
 }
 
+/// The rule selector's variants the report scores: (name, at-fault-only gate, horizon s; a
+/// negative horizon = 8 s without the red-light gate).
+pub const SELECTOR_VARIANTS: [(&str, bool, f32); 5] = [
+    ("any-overlap gate, 8 s", false, 0.0),
+    ("at-fault gate, 8 s", true, 0.0),
+    ("any-overlap gate, 4 s", false, 4.0),
+    ("at-fault gate, 4 s", true, 4.0),
+    ("at-fault gate, 8 s, no red-light gate", true, -1.0),
+];
+
 #[derive(Default)]
 struct Acc {
     n: usize,
@@ -257,6 +291,11 @@ struct Acc {
     coll: Vec<f64>,
     expert_pred: usize,
     expert_logged: usize,
+    expert_fault: usize,
+    expert_off: usize,
+    expert_red: usize,
+    stops: usize,
+    variants: Vec<[f64; 2]>,
     off: Vec<f64>,
     lat_ok: usize,
     lon_ok: usize,
@@ -365,6 +404,34 @@ impl Acc {
             let (oa, of) = errors(&alt.trajectory, batch, b, d, steps).unwrap_or((ade, fde));
             self.other_ade += oa;
             self.other_fde += of;
+            self.stops += sel.index.is_none() as usize;
+            if self.variants.is_empty() {
+                self.variants = vec![[0.0; 2]; SELECTOR_VARIANTS.len()];
+            }
+            for (v, (_, at_fault_only, horizon_s)) in SELECTOR_VARIANTS.iter().enumerate() {
+                let alt = rule_selector::select(
+                    batch,
+                    b,
+                    &out.candidates[b * k * steps * 3..(b + 1) * k * steps * 3],
+                    steps,
+                    probs,
+                    &out.agents,
+                    dims,
+                    dt,
+                    drivable,
+                    RuleWeights {
+                        ttc: cfg.ablation.rule_ttc,
+                        speed_limit: cfg.ablation.rule_speed_limit,
+                        at_fault_only: *at_fault_only,
+                        horizon_s: horizon_s.max(0.0),
+                        red_light: *horizon_s >= 0.0,
+                        ..RuleWeights::default()
+                    },
+                );
+                let (va, vf) = errors(&alt.trajectory, batch, b, d, steps).unwrap_or((ade, fde));
+                self.variants[v][0] += va;
+                self.variants[v][1] += vf;
+            }
             if positive >= 0 && (positive as usize) < k {
                 let p = positive as usize;
                 self.selector.add(probs, p);
@@ -426,9 +493,12 @@ impl Acc {
                     }
                 }
             }
-            let (ep, el_) = expert_collisions(batch, b, d, &out.agents, (el, ew));
-            self.expert_pred += ep as usize;
-            self.expert_logged += el_ as usize;
+            let ec = expert_collisions(batch, b, d, &out.agents, (el, ew), dt, drivable);
+            self.expert_pred += ec.predicted as usize;
+            self.expert_logged += ec.logged as usize;
+            self.expert_fault += ec.predicted_at_fault as usize;
+            self.expert_off += ec.offroad as usize;
+            self.expert_red += ec.runs_red as usize;
             self.coll.push(coll as f64 / k as f64);
             self.off.push(off as f64 / k as f64);
         }
@@ -458,6 +528,15 @@ impl Acc {
             collision_rate: stats(&self.coll),
             offroad_rate: stats(&self.off),
             expert_collision_predicted: self.expert_pred as f64 / n,
+            expert_collision_predicted_at_fault: self.expert_fault as f64 / n,
+            expert_offroad: self.expert_off as f64 / n,
+            expert_runs_red: self.expert_red as f64 / n,
+            emergency_stops: self.stops as f64 / n,
+            selector_variants: SELECTOR_VARIANTS
+                .iter()
+                .zip(&self.variants)
+                .map(|((name, _, _), v)| (name.to_string(), [v[0] / n, v[1] / n]))
+                .collect(),
             expert_collision_logged: self.expert_logged as f64 / n,
             lateral_consistency: self.lat_ok as f64 / self.cands.max(1) as f64,
             longitudinal_consistency: self.lon_ok as f64 / self.cands.max(1) as f64,
@@ -488,27 +567,59 @@ fn agent_row(a: Option<&AgentErrors>) -> [f64; 5] {
     [a.ade(), a.fde(), g(0), g(1), g(2)]
 }
 
-/// Whether sample `b`'s expert future overlaps (predicted agents, logged agent futures).
+/// How sample `b`'s expert future meets the world: overlaps with predicted agents (any, at
+/// fault) and logged agent futures, and footprint corners off the drivable raster.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct ExpertCollisions {
+    predicted: bool,
+    predicted_at_fault: bool,
+    logged: bool,
+    offroad: bool,
+    runs_red: bool,
+}
+
 fn expert_collisions(
     batch: &Batch,
     b: usize,
     d: &Dims,
     pred: &[f32],
     (el, ew): (f32, f32),
-) -> (bool, bool) {
-    let (mut hit_pred, mut hit_logged) = (false, false);
+    dt: f32,
+    drivable: carp_train::rewards::DrivableFn<'_>,
+) -> ExpertCollisions {
+    let mut r = ExpertCollisions::default();
+    let dims = (d.n, d.h1, d.t);
+    let mut prev = Pose::default();
+    let o = (b * d.h1 + d.h1 - 1) * D_A;
+    let h = &batch.ego_history[o..o + 4];
+    let red =
+        rule_selector::RedLights::new(batch, b, Pose::new(h[0], h[1], h[3].atan2(h[2])), el, true);
     for t in 0..d.t {
         if !batch.ego_future_mask[b * d.t + t] {
             continue;
         }
         let g = &batch.ego_future[(b * d.t + t) * 3..(b * d.t + t) * 3 + 3];
-        let ego = ego_box(Pose::new(g[0], g[1], g[2]), el, ew);
-        if agent_boxes(batch, pred, b, t, (d.n, d.h1, d.t))
+        let pose = Pose::new(g[0], g[1], g[2]);
+        let v = (pose.x - prev.x).hypot(pose.y - prev.y) / dt.max(1e-6);
+        prev = pose;
+        let ego = ego_box(pose, el, ew);
+        if agent_boxes(batch, pred, b, t, dims)
             .iter()
             .any(|a| a.overlaps(&ego))
         {
-            hit_pred = true;
+            r.predicted = true;
         }
+        if rule_selector::ego_collides(batch, pred, b, t, dims, dt, (pose, v, el, ew), true) {
+            r.predicted_at_fault = true;
+        }
+        if ego
+            .corners()
+            .iter()
+            .any(|&(x, y)| !drivable(batch, b, x, y))
+        {
+            r.offroad = true;
+        }
+        r.runs_red |= red.runs(pose);
         for i in 0..d.n {
             let present = batch.agents_mask[(b * d.n + i) * d.h1 + d.h1 - 1];
             if !present || !batch.agents_future_mask[(b * d.n + i) * d.t + t] {
@@ -523,11 +634,11 @@ fn expert_collisions(
                 width: batch.agents[a + 7].max(0.1),
             };
             if agent.overlaps(&ego) {
-                hit_logged = true;
+                r.logged = true;
             }
         }
     }
-    (hit_pred, hit_logged)
+    r
 }
 
 /// The valid route nearest to `p` and the arc length of `p`'s nearest route point along it.
@@ -711,26 +822,39 @@ mod tests {
             batch.agents_future_mask[t] = true;
         }
         let (el, ew) = (4.0, 2.0);
+        let all = |_: &Batch, _: usize, _: f32, _: f32| true;
+        let run = |batch: &Batch, pred: &[f32]| {
+            let r = expert_collisions(batch, 0, &d, pred, (el, ew), 1.0, &all);
+            (r.predicted, r.predicted_at_fault, r.logged)
+        };
+        // The agent's last history pose is where it is predicted to stay: parked.
+        batch.agents[a] = 9.5;
         // Expert rear axle reaches x = 4 at the last step: front at 4 + 1.461 + 2 = 7.461 < 7.5
         // (the agent's rear) -> no overlap; one more metre (x = 5) would overlap.
-        assert_eq!(
-            expert_collisions(&batch, 0, &d, &pred, (el, ew)),
-            (false, false)
-        );
+        assert_eq!(run(&batch, &pred), (false, false, false));
+        batch.agents[a] = 8.5;
         for t in 0..d.t {
             pred[t * 3] = 8.5;
         }
-        assert_eq!(
-            expert_collisions(&batch, 0, &d, &pred, (el, ew)),
-            (true, false)
-        );
+        // Parked agent on the path of a moving ego: a stopped-track collision, at fault.
+        assert_eq!(run(&batch, &pred), (true, true, false));
         // Logged future on the path too (8.5, 0).
         for t in 0..d.t {
             batch.agents_future[t * 3..t * 3 + 2].copy_from_slice(&[8.5, 0.0]);
         }
-        assert_eq!(
-            expert_collisions(&batch, 0, &d, &pred, (el, ew)),
-            (true, true)
-        );
+        assert_eq!(run(&batch, &pred), (true, true, true));
+        // A predicted follower 2 m behind the rear axle at the ego's 1 m/s: its front (x) passes
+        // the ego's rear (x - 0.539) -> overlap, but from behind (180 deg): not at fault.
+        batch.agents[a] = -2.0;
+        for t in 0..d.t {
+            pred[t * 3] = (t + 1) as f32 - 2.0;
+        }
+        assert_eq!(run(&batch, &pred), (true, false, true));
+        // The expert's corners leave a road of half-width 1 m (ego half-width 1.0 + 0.0 lateral
+        // sits exactly on the edge; 1.2 m of lateral offset at the last step leaves it).
+        let narrow = |_: &Batch, _: usize, _: f32, y: f32| y.abs() <= 1.0;
+        assert!(!expert_collisions(&batch, 0, &d, &pred, (el, ew), 1.0, &narrow).offroad);
+        batch.ego_future[(d.t - 1) * 3 + 1] = 1.2;
+        assert!(expert_collisions(&batch, 0, &d, &pred, (el, ew), 1.0, &narrow).offroad);
     }
 }

@@ -29,6 +29,16 @@ pub struct RuleWeights {
     pub speed_limit: bool,
     /// Overspeed normalisation of the speed-limit score, m/s (nuPlan: 2.23).
     pub max_overspeed: f32,
+    /// Gate only on collisions the ego is at fault for, by the devkit's collision classes
+    /// ([`Contact::at_fault`]); off: any overlap with a predicted agent makes a candidate unsafe.
+    pub at_fault_only: bool,
+    /// Seconds of each candidate the safety gate and the rule terms look at (0: all of it);
+    /// PDM-Closed scores 4 s, the length of its proposals.
+    pub horizon_s: f32,
+    /// Treat red connectors as blocked past their first points (PDM-Closed puts red-light
+    /// connectors in its occupancy map): a candidate whose front bumper enters a red connector
+    /// the ego was not already on is unsafe.
+    pub red_light: bool,
 }
 
 /// Look-ahead times of the TTC check, s: below nuPlan's 0.95 s TTC threshold.
@@ -43,7 +53,216 @@ impl Default for RuleWeights {
             ttc: true,
             speed_limit: true,
             max_overspeed: 2.23,
+            at_fault_only: true,
+            horizon_s: 0.0,
+            red_light: true,
         }
+    }
+}
+
+/// Speed at or below which the devkit calls an ego or agent stopped, m/s.
+pub const STOPPED_SPEED: f32 = 0.05;
+/// Angle off the ego heading beyond which the devkit calls a contact a hit from behind, degrees.
+pub const BEHIND_ANGLE_DEG: f32 = 150.0;
+
+/// How the ego touches an agent: the devkit's collision classes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Contact {
+    /// The ego is stopped (not at fault).
+    StoppedEgo,
+    /// The agent is stopped (at fault).
+    StoppedAgent,
+    /// The agent hits the ego from behind (not at fault).
+    Rear,
+    /// The agent is on the ego's front bumper (at fault).
+    Front,
+    /// Side contact (at fault in the devkit when the ego straddles lanes).
+    Lateral,
+}
+
+impl Contact {
+    /// Whether the selector blames the ego: front, stopped-agent and lateral contacts (the
+    /// devkit's lateral condition, the ego straddling lanes, is unknown here: the cautious choice).
+    pub fn at_fault(self) -> bool {
+        matches!(self, Self::StoppedAgent | Self::Front | Self::Lateral)
+    }
+}
+
+/// The class of a contact between the ego (rear-axle `pose`, footprint `ego`, speed `ego_v`)
+/// and `agent` (speed `agent_v`), in the devkit's order: stopped ego, stopped agent, behind
+/// (agent centre > 150° off the heading), front bumper, else lateral.
+pub fn contact(
+    pose: Pose,
+    ego: &OrientedBox,
+    ego_v: f32,
+    agent: &OrientedBox,
+    agent_v: f32,
+) -> Contact {
+    if ego_v <= STOPPED_SPEED {
+        return Contact::StoppedEgo;
+    }
+    if agent_v <= STOPPED_SPEED {
+        return Contact::StoppedAgent;
+    }
+    let (dx, dy) = (agent.pose.x - pose.x, agent.pose.y - pose.y);
+    let n = dx.hypot(dy).max(1e-6);
+    let (s, c) = pose.h.sin_cos();
+    let angle = ((c * dx + s * dy) / n).clamp(-1.0, 1.0).acos();
+    if angle > BEHIND_ANGLE_DEG.to_radians() {
+        return Contact::Rear;
+    }
+    let k = ego.corners();
+    if agent.touches_segment(k[3], k[0]) {
+        Contact::Front
+    } else {
+        Contact::Lateral
+    }
+}
+
+/// Predicted agents of sample `b` at step `t` with their speeds (finite difference of the
+/// predicted poses; the last history frame before step 0).
+pub fn agent_states(
+    batch: &Batch,
+    pred: &[f32],
+    b: usize,
+    t: usize,
+    dims: (usize, usize, usize),
+    dt: f32,
+) -> Vec<(OrientedBox, f32)> {
+    let (n, h1, tt) = dims;
+    let boxes = agent_boxes(batch, pred, b, t, dims);
+    let mut out = Vec::with_capacity(boxes.len());
+    let mut k = 0;
+    for i in 0..n {
+        if !batch.agents_mask[(b * n + i) * h1 + h1 - 1] {
+            continue;
+        }
+        let a = (((b * n + i) * h1) + h1 - 1) * D_A;
+        let p = ((b * n + i) * tt + t) * 3;
+        let (px, py) = if t == 0 {
+            (batch.agents[a], batch.agents[a + 1])
+        } else {
+            (pred[p - 3], pred[p - 2])
+        };
+        let v = (pred[p] - px).hypot(pred[p + 1] - py) / dt.max(1e-6);
+        out.push((boxes[k], v));
+        k += 1;
+    }
+    out
+}
+
+/// Whether the ego at rear-axle `pose` (speed `ego_v`) collides with a predicted agent at step
+/// `t`: any overlap, or with `at_fault_only` only the ones [`Contact::at_fault`] blames on it.
+#[allow(clippy::too_many_arguments)]
+pub fn ego_collides(
+    batch: &Batch,
+    pred: &[f32],
+    b: usize,
+    t: usize,
+    dims: (usize, usize, usize),
+    dt: f32,
+    (pose, ego_v, length, width): (Pose, f32, f32, f32),
+    at_fault_only: bool,
+) -> bool {
+    let bx = ego_box(pose, length, width);
+    agent_states(batch, pred, b, t, dims, dt)
+        .iter()
+        .any(|(a, v)| {
+            a.overlaps(&bx) && (!at_fault_only || contact(pose, &bx, ego_v, a, *v).at_fault())
+        })
+}
+
+/// Traffic-light channel value of a red connector in `map_lanes` (SPEC §4: 0 green, 1 yellow,
+/// 2 red, 3 unknown).
+const LIGHT_RED: f32 = 2.0;
+/// A front bumper this close (m) to a connector's centre line, heading within 60°, is on it.
+const ON_CONNECTOR_M: f32 = 2.0;
+/// Centre points of a connector that still count as its stop line (its first two: the
+/// points lie 1–2 m apart, so an ego stopped with its bumper just over the line is not blamed).
+const STOP_LINE_POINTS: usize = 2;
+
+/// A connector of the sample: red light?, centre points (x, y, heading).
+type Connector = (bool, Vec<(f32, f32, f32)>);
+
+/// The sample's connectors, from `map_lanes`.
+fn connectors(batch: &Batch, b: usize) -> Vec<Connector> {
+    use carp_cache::batch::D_M;
+    let bsz = batch.size.max(1);
+    let nm = batch.map_lanes_mask.len() / bsz;
+    let np = batch.map_lanes.len() / (bsz * nm.max(1) * 3 * D_M);
+    (0..nm)
+        .filter(|&m| batch.map_lanes_mask[b * nm + m])
+        .filter_map(|m| {
+            let o = (b * nm + m) * 3 * np * D_M;
+            // Channel 5: category (1 = connector); 6: traffic light.
+            if batch.map_lanes[o + 5] != 1.0 {
+                return None;
+            }
+            let red = batch.map_lanes[o + 6] == LIGHT_RED;
+            let pts = (0..np)
+                .map(|p| {
+                    let q = o + p * D_M;
+                    let l = &batch.map_lanes[q..q + 4];
+                    (l[0], l[1], l[3].atan2(l[2]))
+                })
+                .collect();
+            Some((red, pts))
+        })
+        .collect()
+}
+
+/// The connector (index into `conns`) and centre-point index nearest to the front bumper of
+/// the ego at rear-axle `pose` (length `el`), among those within [`ON_CONNECTOR_M`] and
+/// heading within 60°.
+fn connector_under(conns: &[Connector], pose: Pose, el: f32) -> Option<(usize, usize)> {
+    let (s, c) = pose.h.sin_cos();
+    let reach = crate::rewards::REAR_AXLE_TO_CENTER + el / 2.0;
+    let (fx, fy) = (pose.x + reach * c, pose.y + reach * s);
+    let mut best: Option<(f32, usize, usize)> = None;
+    for (i, (_, pts)) in conns.iter().enumerate() {
+        for (k, &(x, y, h)) in pts.iter().enumerate() {
+            let d = (x - fx).hypot(y - fy);
+            if d <= ON_CONNECTOR_M
+                && (pose.h - h).cos() >= 0.5
+                && best.is_none_or(|(bd, _, _)| d < bd)
+            {
+                best = Some((d, i, k));
+            }
+        }
+    }
+    best.map(|(_, i, k)| (i, k))
+}
+
+/// The red-light check of one sample: which poses enter a red connector past its stop line.
+pub struct RedLights {
+    conns: Vec<Connector>,
+    committed: Option<usize>,
+    el: f32,
+}
+
+impl RedLights {
+    /// The check for sample `b` with the ego at rear-axle `start` (length `el`); `on: false`
+    /// gives a check that never fires.
+    pub fn new(batch: &Batch, b: usize, start: Pose, el: f32, on: bool) -> Self {
+        let conns = if on { connectors(batch, b) } else { Vec::new() };
+        // A connector the ego is already on, past its stop line (entered on green or yellow),
+        // does not block it.
+        let committed = connector_under(&conns, start, el)
+            .filter(|&(_, p)| p >= STOP_LINE_POINTS)
+            .map(|(i, _)| i);
+        Self {
+            conns,
+            committed,
+            el,
+        }
+    }
+
+    /// Whether the ego at rear-axle `pose` has its front bumper on a red connector past the
+    /// stop line.
+    pub fn runs(&self, pose: Pose) -> bool {
+        connector_under(&self.conns, pose, self.el).is_some_and(|(i, p)| {
+            self.conns[i].0 && p >= STOP_LINE_POINTS && Some(i) != self.committed
+        })
     }
 }
 
@@ -166,23 +385,36 @@ pub fn select(
     let mut comfort = vec![1.0f32; k];
     let mut ttc = vec![1.0f32; k];
     let mut overspeed = vec![0.0f32; k];
+    let scored = if w.horizon_s > 0.0 {
+        ((w.horizon_s / dt).round() as usize).clamp(1, steps)
+    } else {
+        steps
+    };
+    let red = RedLights::new(batch, b, start, el, w.red_light);
     for c in 0..k {
         let mut prev = start;
         let mut prev_v: Option<f32> = None;
-        for t in 0..steps {
+        for t in 0..scored {
             let i = (c * steps + t) * 3;
             let pose = Pose::new(cands[i], cands[i + 1], cands[i + 2]);
             let bx = ego_box(pose, el, ew);
-            if agent_boxes(batch, pred, b, t, dims)
-                .iter()
-                .any(|a| a.overlaps(&bx))
-                || bx.corners().iter().any(|&(x, y)| !drivable(batch, b, x, y))
-            {
-                safe[c] = false;
-            }
             let dist = (pose.x - prev.x).hypot(pose.y - prev.y);
             progress[c] += dist;
             let v = dist / dt;
+            if ego_collides(
+                batch,
+                pred,
+                b,
+                t,
+                dims,
+                dt,
+                (pose, v, el, ew),
+                w.at_fault_only,
+            ) || bx.corners().iter().any(|&(x, y)| !drivable(batch, b, x, y))
+                || red.runs(pose)
+            {
+                safe[c] = false;
+            }
             if w.ttc && ttc[c] > 0.0 {
                 let (s, co) = pose.h.sin_cos();
                 let hit = TTC_PROBES_S.iter().any(|&tau| {
@@ -212,7 +444,7 @@ pub fn select(
         }
     }
     let best_progress = progress.iter().copied().fold(0.0f32, f32::max).max(1e-6);
-    let horizon = steps as f32 * dt;
+    let horizon = scored as f32 * dt;
     let scores: Vec<f32> = (0..k)
         .map(|c| {
             let speed = (1.0 - overspeed[c] / (w.max_overspeed * horizon).max(1e-6)).max(0.0);
@@ -334,6 +566,118 @@ mod tests {
         );
         assert_eq!(stop.index, None);
         assert_eq!(stop.trajectory, vec![0.0; 12]);
+    }
+
+    #[test]
+    fn contact_classes_follow_the_devkit_order() {
+        // Ego rear axle at the origin heading +x, 5 x 2 footprint centred 1.461 m ahead:
+        // front bumper at x = 3.961, rear at x = -1.039.
+        let pose = Pose::new(0.0, 0.0, 0.0);
+        let ego = ego_box(pose, 5.0, 2.0);
+        let car = |x: f32, y: f32| OrientedBox {
+            pose: Pose::new(x, y, 0.0),
+            length: 4.0,
+            width: 2.0,
+        };
+        // Agent ahead, its rear (5.5 - 2 = 3.5) behind the ego's front bumper: front contact.
+        assert_eq!(
+            contact(pose, &ego, 5.0, &car(5.5, 0.0), 3.0),
+            Contact::Front
+        );
+        // The same agent parked: stopped-agent, at fault; the ego stopped: not at fault.
+        assert_eq!(
+            contact(pose, &ego, 5.0, &car(5.5, 0.0), 0.0),
+            Contact::StoppedAgent
+        );
+        assert_eq!(
+            contact(pose, &ego, 0.0, &car(5.5, 0.0), 3.0),
+            Contact::StoppedEgo
+        );
+        // A follower 2.5 m behind the rear axle (180 deg): rear, not at fault.
+        let c = contact(pose, &ego, 5.0, &car(-2.5, 0.0), 6.0);
+        assert_eq!(c, Contact::Rear);
+        assert!(!c.at_fault());
+        // Beside the ego at x = 1.5, 1.9 m to the left (52 deg off the heading, clear of the
+        // front bumper at x = 3.961 since its front is at 3.5): lateral, counted.
+        let c = contact(pose, &ego, 5.0, &car(1.5, 1.9), 5.0);
+        assert_eq!(c, Contact::Lateral);
+        assert!(c.at_fault());
+    }
+
+    /// The tiny testkit batch with map element 0 turned into a connector along y = 0 from
+    /// x = 10 to 30 (5 centre points 5 m apart) whose light is `light`, and no agents.
+    fn batch_with_connector(light: f32) -> (carp_cache::Batch, (usize, usize, usize)) {
+        use carp_cache::batch::D_M;
+        let cfg = testkit::tiny_features();
+        let mut batch = testkit::synthetic_batch(&cfg, 1, 4);
+        batch.agents_mask.iter_mut().for_each(|m| *m = false);
+        let np = cfg.points_per_element;
+        for p in 0..3 * np {
+            let o = p * D_M;
+            if p < np {
+                batch.map_lanes[o] = 10.0 + 5.0 * p as f32;
+                batch.map_lanes[o + 1] = 0.0;
+            }
+            batch.map_lanes[o + 5] = 1.0;
+            batch.map_lanes[o + 6] = light;
+        }
+        (
+            batch,
+            (cfg.num_agents, cfg.history_frames, cfg.future_steps),
+        )
+    }
+
+    #[test]
+    fn red_connectors_block_past_their_stop_line() {
+        let (batch, dims) = batch_with_connector(LIGHT_RED);
+        // 5 m ego: the front bumper sits 1.461 + 2.5 = 3.961 m ahead of the rear axle.
+        let red = RedLights::new(&batch, 0, Pose::new(0.0, 0.0, 0.0), 5.0, true);
+        let at = |front_x: f32| red.runs(Pose::new(front_x - 3.961, 0.0, 0.0));
+        assert!(!at(10.0)); // on the stop line (point 0)
+        assert!(!at(15.0)); // point 1: still the stop line's tolerance
+        assert!(at(20.0)); // point 2: inside the junction
+        assert!(at(30.0));
+        // Driving the other way, or 3 m to the side, is not on it.
+        assert!(!red.runs(Pose::new(20.0 - 3.961, 0.0, std::f32::consts::PI)));
+        assert!(!red.runs(Pose::new(20.0 - 3.961, 3.0, 0.0)));
+        // An ego already past the stop line (entered on yellow) is not blocked.
+        let inside = RedLights::new(&batch, 0, Pose::new(17.0, 0.0, 0.0), 5.0, true);
+        assert!(!inside.runs(Pose::new(25.0, 0.0, 0.0)));
+        // Switched off, or the light green: never.
+        assert!(
+            !RedLights::new(&batch, 0, Pose::new(0.0, 0.0, 0.0), 5.0, false)
+                .runs(Pose::new(20.0, 0.0, 0.0))
+        );
+        let (green, _) = batch_with_connector(0.0);
+        assert!(
+            !RedLights::new(&green, 0, Pose::new(0.0, 0.0, 0.0), 5.0, true)
+                .runs(Pose::new(20.0, 0.0, 0.0))
+        );
+        // In the selector: 5 m per step crosses the red line and loses to 1 m per step.
+        let mut c = Vec::new();
+        for v in [5.0f32, 1.0] {
+            for s in 0..4 {
+                c.extend_from_slice(&[v * (s + 1) as f32, 0.0, 0.0]);
+            }
+        }
+        let run = |batch: &carp_cache::Batch| {
+            select(
+                batch,
+                0,
+                &c,
+                4,
+                &[0.9, 0.1],
+                &vec![0.0; dims.0 * dims.2 * 3],
+                dims,
+                1.0,
+                &testkit::drivable,
+                RuleWeights::default(),
+            )
+        };
+        let sel = run(&batch);
+        assert_eq!(sel.safe, vec![false, true]);
+        assert_eq!(sel.index, Some(1));
+        assert_eq!(run(&green).safe, vec![true, true]);
     }
 
     /// Straight candidates along y = 0 at constant speeds (m per 1 s step), 4 steps each.

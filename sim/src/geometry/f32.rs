@@ -60,6 +60,28 @@ impl OrientedBox {
         [(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)].map(|(lx, ly)| self.pose.to_world(lx, ly))
     }
 
+    /// Separating-axis test: true when the segment `a`–`b` touches the rectangle (the devkit's
+    /// front-bumper test of its collision classes).
+    pub fn touches_segment(&self, a: (f32, f32), b: (f32, f32)) -> bool {
+        let corners = self.corners();
+        let (s, c) = self.pose.h.sin_cos();
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let mut axes = vec![(c, s), (-s, c)];
+        if dx != 0.0 || dy != 0.0 {
+            axes.push((-dy, dx));
+        }
+        axes.into_iter().all(|(ax, ay)| {
+            let (lo, hi) = corners
+                .iter()
+                .fold((f32::MAX, f32::MIN), |(lo, hi), (x, y)| {
+                    let p = x * ax + y * ay;
+                    (lo.min(p), hi.max(p))
+                });
+            let (pa, pb) = (a.0 * ax + a.1 * ay, b.0 * ax + b.1 * ay);
+            pa.max(pb) >= lo && pa.min(pb) <= hi
+        })
+    }
+
     /// Separating-axis test: true when the two rectangles overlap (touching counts).
     pub fn overlaps(&self, other: &OrientedBox) -> bool {
         let (a, b) = (self.corners(), other.corners());
@@ -119,5 +141,25 @@ mod tests {
             -2.6,
             std::f32::consts::FRAC_PI_4
         )));
+    }
+
+    #[test]
+    fn segment_touch_cases() {
+        // 4 x 2 box at the origin, heading 0: x in [-2, 2], y in [-1, 1].
+        let bx = OrientedBox {
+            pose: Pose::new(0.0, 0.0, 0.0),
+            length: 4.0,
+            width: 2.0,
+        };
+        assert!(bx.touches_segment((-3.0, 0.0), (3.0, 0.0))); // crosses through
+        assert!(bx.touches_segment((1.0, 0.5), (1.5, 0.5))); // inside
+        assert!(bx.touches_segment((2.0, -3.0), (2.0, 3.0))); // along the front edge
+        assert!(!bx.touches_segment((2.1, -3.0), (2.1, 3.0))); // 0.1 m ahead of it
+        // Diagonal segment past the corner (2, 1): x + y = 3.2 misses, x + y = 2.9 cuts it.
+        assert!(!bx.touches_segment((3.2, 0.0), (0.0, 3.2)));
+        assert!(bx.touches_segment((2.9, 0.0), (0.0, 2.9)));
+        // A point (degenerate segment).
+        assert!(bx.touches_segment((0.0, 0.0), (0.0, 0.0)));
+        assert!(!bx.touches_segment((0.0, 1.5), (0.0, 1.5)));
     }
 }
