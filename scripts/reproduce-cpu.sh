@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # The CPU recipe of issue 11: on generated nuPlan-format data, train the transition model, an IL
-# planner and an RL planner (plus the vanilla-autoregression RL ablation) on training logs, then
+# planner and an RL planner (PPO fine-tuning of the IL planner; plus the vanilla-autoregression RL
+# ablation from the same IL planner) on training logs, then
 # evaluate expert, constant velocity, IDM, IL and RL on scenarios of *held-out* logs (another
 # synth seed: other logs on the same map): closed loop (CLS-NR, devkit-exact metrics), open loop
 # (devkit OLS) and carp's open-loop ADE on the held-out cache. Writes OUT/results.md.
 #
 # Usage: scripts/reproduce-cpu.sh [OUT]   (default out/reproduce-cpu; reruns resume)
-# Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=4 MINUTES=3 TM_STEPS=600 RL_STEPS=600
-#   IL_EPOCHS=6 SCENARIOS=24 ABLATION=1 (0 skips the vanilla-RL run)
+# Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=4 MINUTES=3 TM_STEPS=600 RL_STEPS=400
+#   IL_EPOCHS=6 SCENARIOS=24 OL_BATCHES=10 ABLATION=1 (0 skips the vanilla-RL run)
+# Learned planners are scored CLS-NR + OLS; CLS-R (reactive agents) for the baselines only, which
+# keeps the evaluation near 40 min on 2 cores.
 #   CARP=path/to/carp (default: a release build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,9 +19,10 @@ TRAIN_LOGS="${TRAIN_LOGS:-24}"
 EVAL_LOGS="${EVAL_LOGS:-4}"
 MINUTES="${MINUTES:-3}"
 TM_STEPS="${TM_STEPS:-600}"
-RL_STEPS="${RL_STEPS:-600}"
+RL_STEPS="${RL_STEPS:-400}"
 IL_EPOCHS="${IL_EPOCHS:-6}"
 SCENARIOS="${SCENARIOS:-24}"
+OL_BATCHES="${OL_BATCHES:-10}"
 ABLATION="${ABLATION:-1}"
 if [ -z "${CARP:-}" ]; then
   cargo build --release --locked --workspace --bins
@@ -47,11 +51,11 @@ sed "s/^  epochs: .*/  epochs: $IL_EPOCHS/" configs/train/cpu-il.yaml > "$OUT/il
 "$CARP" train --config "$OUT/il.yaml" --cache "$OUT/train/cache" --out "$OUT/run-il" \
   --transition-steps "$TM_STEPS"
 stamp "transition + IL"
-TM="$OUT/run-il/transition/checkpoints/$(cat "$OUT/run-il/transition/checkpoints/latest")"
+IL="$OUT/run-il/checkpoints/$(cat "$OUT/run-il/checkpoints/latest")"
 rl_config() { # $1 source config, $2 output
-  sed -e "s/^  max_steps: .*/  max_steps: $RL_STEPS/" -e "s|^training:|training:\n  init_from: $TM|" "$1" > "$2"
+  sed -e "s/^  max_steps: .*/  max_steps: $RL_STEPS/" -e "s|^training:|training:\n  init_from: $IL|" "$1" > "$2"
 }
-echo "== train: RL planner ($RL_STEPS PPO steps) from the frozen transition model"
+echo "== train: RL planner ($RL_STEPS PPO steps) from the IL planner (its transition model frozen)"
 rl_config configs/train/cpu-rl.yaml "$OUT/rl.yaml"
 "$CARP" train --config "$OUT/rl.yaml" --cache "$OUT/train/cache" --out "$OUT/run-rl"
 stamp "RL"
@@ -68,14 +72,14 @@ TRAIN_S=$(( $(date +%s) - T0 ))
 echo "== eval on the held-out logs"
 EV="$OUT/train/../eval"
 for r in $RUNS; do
-  "$CARP" eval open-loop --run "$OUT/run-$r" --cache "$EV/cache" --val-every 1 --max-batches 100 --json \
+  "$CARP" eval open-loop --run "$OUT/run-$r" --cache "$EV/cache" --val-every 1 --max-batches "$OL_BATCHES" --json \
     > "$OUT/open-loop-$r.json"
 done
 "$CARP" eval closed-loop --index "$EV/cache/index.arrow" --maps "$EV/synth/maps" --out "$OUT/cl-base" \
   --max-scenarios "$SCENARIOS" --planners expert,cv,idm --ols --reactive
 for r in $RUNS; do
   "$CARP" eval closed-loop --index "$EV/cache/index.arrow" --maps "$EV/synth/maps" --out "$OUT/cl-$r" \
-    --max-scenarios "$SCENARIOS" --planners "" --run "$OUT/run-$r" --cache "$EV/cache" --one-hz --ols --reactive
+    --max-scenarios "$SCENARIOS" --planners "" --run "$OUT/run-$r" --cache "$EV/cache" --one-hz --ols
 done
 stamp "eval"
 
@@ -93,11 +97,10 @@ echo "== results"
   tail -n +3 "$OUT/cl-base/summary.md"
   for r in $RUNS; do tail -n +3 "$OUT/cl-$r/summary.md" | sed "s/^| model |/| $r |/"; done
   echo
-  echo "Closed loop with reactive agents (CLS-R, the devkit's IDM agents, same scenarios):"
+  echo "Closed loop with reactive agents (CLS-R, the devkit's IDM agents, same scenarios; baselines only):"
   echo
   head -2 "$OUT/cl-base/summary_reactive.md"
   tail -n +3 "$OUT/cl-base/summary_reactive.md"
-  for r in $RUNS; do tail -n +3 "$OUT/cl-$r/summary_reactive.md" | sed "s/^| model |/| $r |/"; done
   echo
   echo "Open loop (devkit OLS metric set, same scenarios):"
   echo
@@ -107,7 +110,7 @@ echo "== results"
   echo
   echo "carp open-loop on the held-out cache (ADE/FDE over 8 s at 1 s steps, m):"
   echo
-  echo "| planner | samples | top-mode ADE | selected ADE | CV ADE | selector top-1 (majority) | transition agent ADE (CV agents) | expert overlaps predicted |"
+  echo "| planner | samples | top-mode ADE | selected ADE | CV ADE | selector top-1 (majority) | transition agent ADE (CV agents) | expert overlaps predicted (at fault) |"
   echo "|---|---|---|---|---|---|---|---|"
   for r in $RUNS; do
     python3 - "$OUT/open-loop-$r.json" "$r" <<'PY'
@@ -118,7 +121,8 @@ def f(x):
 print(
     f"| {sys.argv[2]} | {d['samples']} | {f(d['top_ade'])} | {f(d['ade'])} | {f(d['cv_ade'])} | "
     f"{f(d['selector_accuracy'])} ({f(d['selector_majority_baseline'])}) | "
-    f"{f(d['transition_agents'][0])} ({f(d['cv_agents'][0])}) | {f(d['expert_collision_predicted'])} |"
+    f"{f(d['transition_agents'][0])} ({f(d['cv_agents'][0])}) | "
+    f"{f(d['expert_collision_predicted'])} ({f(d['expert_collision_predicted_at_fault'])}) |"
 )
 PY
   done

@@ -1,5 +1,5 @@
-# CPU recipe ablation (scripts/reproduce-cpu.sh): as cpu-rl.yaml with vanilla instead of
-# consistent autoregression (paper Table "consistency": vanilla RL vs consistent RL).
+# CPU recipe ablation (scripts/reproduce-cpu.sh): as cpu-rl.yaml (PPO from the same IL planner) with
+# vanilla instead of consistent autoregression (paper Table "consistency": vanilla RL vs consistent RL).
 model:
   d_model: 64
   layers: 1
@@ -8,9 +8,9 @@ model:
 training:
   stage: rl
   batch_size: 16
-  lr: 3.0e-4
+  lr: 1.0e-4
   epochs: 100
-  max_steps: 600
+  max_steps: 400
   checkpoint_every: 200
   seed: 0
 ablation:

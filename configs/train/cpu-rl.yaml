@@ -1,6 +1,8 @@
-# CPU recipe (scripts/reproduce-cpu.sh), stage 2b: PPO planner from the IL run's frozen
-# transition model (`init_from` is appended by the script). lr 3e-4: at 1e-3 PPO's value loss
-# spiked and the rollouts collapsed for ~100 steps on generated data.
+# CPU recipe (scripts/reproduce-cpu.sh), stage 2b: PPO fine-tuning of the IL planner (`init_from`,
+# the IL run's last checkpoint, is appended by the script; its transition model stays frozen).
+# At CPU scale PPO from a random generator did not learn to drive in 600 steps (CLS-NR 0.159 against
+# IL 0.512 / CV 0.529, docs/planner-diagnostics.md), so the recipe starts PPO from IL; lr 1e-4 (the
+# paper's) keeps it near the IL policy.
 model:
   d_model: 64
   layers: 1
@@ -9,8 +11,8 @@ model:
 training:
   stage: rl
   batch_size: 16
-  lr: 3.0e-4
+  lr: 1.0e-4
   epochs: 100
-  max_steps: 600
+  max_steps: 400
   checkpoint_every: 200
   seed: 0
