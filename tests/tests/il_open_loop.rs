@@ -251,9 +251,12 @@ fn transition_model_and_il_generator_beat_constant_velocity_on_their_training_lo
 
 /// The planner's own output (mode selector + rule-augmented selection) against constant
 /// velocity. Not met yet at this budget: the selector only learns the most frequent mode (top-1
-/// = the majority baseline, 0.281) and the rule selector then prefers fast candidates of modes
-/// the generator never trained on (planner 7.24 m vs constant velocity 5.90 m, positive mode
-/// 4.11 m). Run with `cargo test --workspace --test il_open_loop -- --ignored`.
+/// 0.294 against the majority baseline 0.281), so neither its choice (top mode 10.80 m) nor the
+/// rule-augmented one (8.41 m, with the red-light gate) is below constant velocity (5.90 m),
+/// while the positive mode's rollout is (3.16 m); measured 2026-12-15. At the CPU recipe's
+/// budget (24 logs, 1350 IL steps) the selector learns (top-1 0.747 vs 0.675) and the top mode
+/// beats constant velocity on held-out logs (1.58 vs 3.29 m). Run with
+/// `cargo test --workspace --test il_open_loop -- --ignored`.
 #[test]
 #[ignore = "IL planner (selector + rules) not yet below constant velocity at this budget"]
 fn il_planner_beats_constant_velocity_on_its_training_log() {
