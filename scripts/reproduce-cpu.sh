@@ -10,7 +10,7 @@
 # Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=4 MINUTES=3 TM_STEPS=600 RL_STEPS=400
 #   IL_EPOCHS=6 SCENARIOS=24 OL_BATCHES=10 ABLATION=1 (0 skips the vanilla-RL run)
 # Learned planners are scored CLS-NR + OLS; CLS-R (reactive agents) for the baselines only, which
-# keeps the evaluation near 40 min on 2 cores.
+# keeps the evaluation under an hour on 2 cores (54 min measured on a loaded box).
 #   CARP=path/to/carp (default: a release build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
