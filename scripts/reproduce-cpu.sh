@@ -9,6 +9,7 @@
 # Usage: scripts/reproduce-cpu.sh [OUT]   (default out/reproduce-cpu; reruns resume)
 # Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=4 MINUTES=3 TM_STEPS=600 RL_STEPS=400
 #   IL_EPOCHS=6 SCENARIOS=24 OL_BATCHES=10 ABLATION=1 (0 skips the vanilla-RL run)
+#   RULES=1 (0 skips the RL run with the rule selector's reward terms, configs/train/cpu-rl-rules.yaml)
 # Learned planners are scored CLS-NR + OLS; CLS-R (reactive agents) for the baselines only, which
 # keeps the evaluation under an hour on 2 cores (54 min measured on a loaded box).
 #   CARP=path/to/carp (default: a release build)
@@ -24,6 +25,7 @@ IL_EPOCHS="${IL_EPOCHS:-6}"
 SCENARIOS="${SCENARIOS:-24}"
 OL_BATCHES="${OL_BATCHES:-10}"
 ABLATION="${ABLATION:-1}"
+RULES="${RULES:-1}"
 if [ -z "${CARP:-}" ]; then
   cargo build --release --locked --workspace --bins
   CARP="${CARGO_TARGET_DIR:-target}/release/carp"
@@ -66,6 +68,13 @@ if [ "$ABLATION" = 1 ]; then
   "$CARP" train --config "$OUT/rl-vanilla.yaml" --cache "$OUT/train/cache" --out "$OUT/run-rl-vanilla"
   stamp "RL vanilla"
   RUNS="il rl rl-vanilla"
+fi
+if [ "$RULES" = 1 ]; then
+  echo "== train: RL with the rule selector's reward terms (at-fault collisions, red lights)"
+  rl_config configs/train/cpu-rl-rules.yaml "$OUT/rl-rules.yaml"
+  "$CARP" train --config "$OUT/rl-rules.yaml" --cache "$OUT/train/cache" --out "$OUT/run-rl-rules"
+  stamp "RL rules"
+  RUNS="$RUNS rl-rules"
 fi
 TRAIN_S=$(( $(date +%s) - T0 ))
 

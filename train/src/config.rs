@@ -192,6 +192,12 @@ pub struct AblationConfig {
     pub reward_collision: bool,
     /// Reward term: -1 when leaving the drivable area.
     pub reward_drivable: bool,
+    /// Collision term counts only collisions the ego is at fault for (the devkit's classes, as
+    /// the rule selector's gate); off = any overlap with a predicted agent (the paper).
+    pub reward_collision_at_fault: bool,
+    /// Reward term: -1 when the front bumper enters a red connector past its stop line (the
+    /// rule selector's red-light gate); not in the paper.
+    pub reward_red_light: bool,
     /// IVM coordinate transform to the current ego pose.
     pub coord_transform: bool,
     /// IVM K-nearest selection of agents and map elements.
@@ -226,6 +232,8 @@ impl Default for AblationConfig {
             reward_displacement: true,
             reward_collision: true,
             reward_drivable: true,
+            reward_collision_at_fault: false,
+            reward_red_light: false,
             coord_transform: true,
             knn: true,
             mode_dropout: true,

@@ -1,10 +1,14 @@
 //! RL rewards per rollout step: negative displacement error to the expert plus a quality term of
-//! -1 when the ego box hits a predicted agent or leaves the drivable area (paper §3.4).
+//! -1 when the ego box hits a predicted agent or leaves the drivable area (paper §3.4); two
+//! switches (off by default) make the quality term the rule selector's: at-fault collisions only,
+//! and entering a red connector.
 
 use carp_cache::Batch;
 use carp_cache::batch::D_A;
 
 use carp_sim::geometry::f32::{OrientedBox, Pose};
+
+use crate::rule_selector::{RedLights, ego_collides};
 
 /// Drivable-area oracle in the sample's anchor frame: `(batch, sample, x, y) -> drivable`.
 /// The real one looks the point up in the location's map-pack raster; the testkit has a road strip.
@@ -19,6 +23,26 @@ pub struct RewardTerms {
     pub collision: bool,
     /// -1 off the drivable area.
     pub drivable: bool,
+    /// Count only at-fault collisions ([`crate::rule_selector::Contact::at_fault`]).
+    pub collision_at_fault: bool,
+    /// -1 on a red connector past its stop line ([`crate::rule_selector::RedLights`]).
+    pub red_light: bool,
+    /// Seconds between rollout steps (speeds for the at-fault classes).
+    pub step_s: f32,
+}
+
+impl RewardTerms {
+    /// The paper's reward: displacement, any collision, drivable area.
+    pub fn paper(step_s: f32) -> Self {
+        Self {
+            displacement: true,
+            collision: true,
+            drivable: true,
+            collision_at_fault: false,
+            red_light: false,
+            step_s,
+        }
+    }
 }
 
 /// Per-step reward and the events behind it.
@@ -30,6 +54,8 @@ pub struct StepRewards {
     pub collision: Vec<bool>,
     /// [B, T'] ego footprint leaves the drivable area.
     pub offroad: Vec<bool>,
+    /// [B, T'] front bumper on a red connector past its stop line.
+    pub red_light: Vec<bool>,
     /// [B, T'] displacement error to the expert (0 where the expert is invalid).
     pub displacement: Vec<f32>,
 }
@@ -104,9 +130,14 @@ pub fn step_rewards(
     let mut r = StepRewards::default();
     for b in 0..bsz {
         let (el, ew) = ego_size(batch, b, h1);
+        // the anchor frame puts the current ego at the origin, heading +x
+        let reds = RedLights::new(batch, b, Pose::new(0.0, 0.0, 0.0), el, true);
+        let mut prev = Pose::new(0.0, 0.0, 0.0);
         for t in 0..steps {
             let o = (b * steps + t) * 3;
             let pose = Pose::new(ego[o], ego[o + 1], ego[o + 2]);
+            let ego_v = (pose.x - prev.x).hypot(pose.y - prev.y) / terms.step_s.max(1e-6);
+            prev = pose;
             let g = (b * tt + t) * 3;
             let de = if batch.ego_future_mask[b * tt + t] {
                 let (dx, dy) = (
@@ -118,9 +149,15 @@ pub fn step_rewards(
                 0.0
             };
             let ego_box = ego_box(pose, el, ew);
-            let coll = agent_boxes(batch, pred, b, t, dims)
-                .iter()
-                .any(|a| a.overlaps(&ego_box));
+            let coll = if terms.collision_at_fault {
+                let ego_state = (pose, ego_v, el, ew);
+                ego_collides(batch, pred, b, t, dims, terms.step_s, ego_state, true)
+            } else {
+                agent_boxes(batch, pred, b, t, dims)
+                    .iter()
+                    .any(|a| a.overlaps(&ego_box))
+            };
+            let red = reds.runs(pose);
             let off = ego_box
                 .corners()
                 .iter()
@@ -129,12 +166,13 @@ pub fn step_rewards(
             if terms.displacement {
                 rew -= de;
             }
-            if (terms.collision && coll) || (terms.drivable && off) {
+            if (terms.collision && coll) || (terms.drivable && off) || (terms.red_light && red) {
                 rew -= 1.0;
             }
             r.reward.push(rew);
             r.collision.push(coll);
             r.offroad.push(off);
+            r.red_light.push(red);
             r.displacement.push(de);
         }
     }
@@ -198,11 +236,7 @@ mod tests {
         // y = 4 leave the road |y| <= 3.5 -> off-road.
         let ego = [1.0, 0.0, 0.0, 7.0, 0.0, 0.0, 3.0, 3.0, 0.0];
         let drivable = |_: &Batch, _: usize, _x: f32, y: f32| y.abs() <= 3.5;
-        let all = RewardTerms {
-            displacement: true,
-            collision: true,
-            drivable: true,
-        };
+        let all = RewardTerms::paper(1.0);
         let r = step_rewards(&batch, &ego, 3, &pred, (n, h1, t), all, &drivable);
         assert_eq!(r.collision, vec![false, true, false]);
         assert_eq!(r.offroad, vec![false, false, true]);
@@ -211,18 +245,72 @@ mod tests {
             assert!((got - want).abs() < 1e-5, "{:?}", r.reward);
         }
         let de_only = RewardTerms {
-            displacement: true,
             collision: false,
             drivable: false,
+            ..RewardTerms::paper(1.0)
         };
         let r2 = step_rewards(&batch, &ego, 3, &pred, (n, h1, t), de_only, &drivable);
         assert!((r2.reward[1] - -5.0).abs() < 1e-5 && (r2.reward[2] - -3.0).abs() < 1e-5);
         let quality = RewardTerms {
             displacement: false,
-            collision: true,
-            drivable: true,
+            ..RewardTerms::paper(1.0)
         };
         let r3 = step_rewards(&batch, &ego, 3, &pred, (n, h1, t), quality, &drivable);
         assert_eq!(r3.reward, vec![0.0, -1.0, -1.0]);
+    }
+
+    #[test]
+    fn rule_terms_blame_only_at_fault_collisions_and_red_lights() {
+        // A red connector along y = 0 from x = 10 to 30 (stop line: its first two points, x <= 15).
+        let (mut batch, (n, h1, t)) = testkit::batch_with_connector(2.0);
+        for s in 0..t {
+            batch.ego_future_mask[s] = false;
+        }
+        // Ego 4 x 2 m (the testkit size): front bumper 1.461 + 2 = 3.461 m ahead of the axle.
+        // Rollout A stands at the origin for 3 steps; rollout B drives 6 m per step, so its
+        // bumper is at 9.46 (before the line), 15.46 (past point 1 by 0.46 m, nearer point 1:
+        // the stop line) and 21.46 m (nearest point 2: inside).
+        let stand = [0.0f32; 9];
+        let drive = [6.0, 0.0, 0.0, 12.0, 0.0, 0.0, 18.0, 0.0, 0.0];
+        // One agent, 4 x 2 m, driving at 2 m/s into the standing ego from behind: centre at
+        // (-5, 0), (-3, 0), (-1, 0) (the ego box spans x -0.539 .. 3.461).
+        batch.agents_mask[h1 - 1] = true;
+        let a = (h1 - 1) * D_A;
+        batch.agents[a] = -7.0;
+        batch.agents[a + 1] = 0.0;
+        batch.agents[a + 6] = 4.0;
+        batch.agents[a + 7] = 2.0;
+        let mut pred = vec![0.0f32; n * t * 3];
+        for s in 0..t {
+            pred[s * 3] = -5.0 + 2.0 * s as f32;
+        }
+        let road = |_: &Batch, _: usize, _x: f32, y: f32| y.abs() <= 3.5;
+        let dims = (n, h1, t);
+        let paper = RewardTerms {
+            displacement: false,
+            ..RewardTerms::paper(1.0)
+        };
+        let rules = RewardTerms {
+            collision_at_fault: true,
+            red_light: true,
+            ..paper
+        };
+        // standing: the agent's front (x = -3, -1, +1) reaches the ego's rear (-0.539) at step 2
+        let r = step_rewards(&batch, &stand, 3, &pred, dims, paper, &road);
+        assert_eq!(r.collision, vec![false, false, true]);
+        assert_eq!(r.reward, vec![0.0, 0.0, -1.0]);
+        // a stopped ego is not at fault
+        let r = step_rewards(&batch, &stand, 3, &pred, dims, rules, &road);
+        assert_eq!(r.collision, vec![false, false, false]);
+        assert_eq!(r.red_light, vec![false, false, false]);
+        assert_eq!(r.reward, vec![0.0, 0.0, 0.0]);
+        // driving: the red connector is entered at step 2 only; the paper's reward counts it but does
+        // not penalise it
+        let r = step_rewards(&batch, &drive, 3, &pred, dims, rules, &road);
+        assert_eq!(r.red_light, vec![false, false, true]);
+        assert_eq!(r.reward, vec![0.0, 0.0, -1.0]);
+        let r = step_rewards(&batch, &drive, 3, &pred, dims, paper, &road);
+        assert_eq!(r.red_light, vec![false, false, true]);
+        assert_eq!(r.reward, vec![0.0, 0.0, 0.0]);
     }
 }

@@ -22,6 +22,9 @@ pub fn reward_terms(cfg: &TrainConfig) -> RewardTerms {
         displacement: cfg.ablation.reward_displacement,
         collision: cfg.ablation.reward_collision,
         drivable: cfg.ablation.reward_drivable,
+        collision_at_fault: cfg.ablation.reward_collision_at_fault,
+        red_light: cfg.ablation.reward_red_light,
+        step_s: cfg.features.future_step_s as f32,
     }
 }
 
@@ -53,6 +56,9 @@ pub struct RolloutStats {
     pub collision_rate: f32,
     /// Fraction of rollout steps whose footprint leaves the drivable area.
     pub offroad_rate: f32,
+    /// Fraction of rollout steps whose front bumper is on a red connector past its stop line
+    /// (counted whether or not the red-light reward term is on).
+    pub red_light_rate: f32,
     /// Mean displacement error to the expert over valid steps, m.
     pub displacement_m: f32,
     /// Mean longitudinal position of the last rollout pose in the anchor frame, m.
@@ -165,6 +171,7 @@ pub fn collect(
     let stats = RolloutStats {
         collision_rate: frac(&r.collision),
         offroad_rate: frac(&r.offroad),
+        red_light_rate: frac(&r.red_light),
         displacement_m: disp.iter().sum::<f32>() / disp.len().max(1) as f32,
         progress_m: (0..b)
             .map(|s| poses[(s * steps + steps - 1) * 3])
@@ -288,6 +295,7 @@ pub fn ppo_values(parts: PpoParts, exp: &Experience) -> LossValues {
         ),
         ("rollout_collision_rate", exp.stats.collision_rate),
         ("rollout_offroad_rate", exp.stats.offroad_rate),
+        ("rollout_red_light_rate", exp.stats.red_light_rate),
         ("rollout_displacement_m", exp.stats.displacement_m),
         ("rollout_progress_m", exp.stats.progress_m),
         ("policy_std", exp.stats.policy_std),

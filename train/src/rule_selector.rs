@@ -604,32 +604,9 @@ mod tests {
         assert!(c.at_fault());
     }
 
-    /// The tiny testkit batch with map element 0 turned into a connector along y = 0 from
-    /// x = 10 to 30 (5 centre points 5 m apart) whose light is `light`, and no agents.
-    fn batch_with_connector(light: f32) -> (carp_cache::Batch, (usize, usize, usize)) {
-        use carp_cache::batch::D_M;
-        let cfg = testkit::tiny_features();
-        let mut batch = testkit::synthetic_batch(&cfg, 1, 4);
-        batch.agents_mask.iter_mut().for_each(|m| *m = false);
-        let np = cfg.points_per_element;
-        for p in 0..3 * np {
-            let o = p * D_M;
-            if p < np {
-                batch.map_lanes[o] = 10.0 + 5.0 * p as f32;
-                batch.map_lanes[o + 1] = 0.0;
-            }
-            batch.map_lanes[o + 5] = 1.0;
-            batch.map_lanes[o + 6] = light;
-        }
-        (
-            batch,
-            (cfg.num_agents, cfg.history_frames, cfg.future_steps),
-        )
-    }
-
     #[test]
     fn red_connectors_block_past_their_stop_line() {
-        let (batch, dims) = batch_with_connector(LIGHT_RED);
+        let (batch, dims) = testkit::batch_with_connector(LIGHT_RED);
         // 5 m ego: the front bumper sits 1.461 + 2.5 = 3.961 m ahead of the rear axle.
         let red = RedLights::new(&batch, 0, Pose::new(0.0, 0.0, 0.0), 5.0, true);
         let at = |front_x: f32| red.runs(Pose::new(front_x - 3.961, 0.0, 0.0));
@@ -648,7 +625,7 @@ mod tests {
             !RedLights::new(&batch, 0, Pose::new(0.0, 0.0, 0.0), 5.0, false)
                 .runs(Pose::new(20.0, 0.0, 0.0))
         );
-        let (green, _) = batch_with_connector(0.0);
+        let (green, _) = testkit::batch_with_connector(0.0);
         assert!(
             !RedLights::new(&green, 0, Pose::new(0.0, 0.0, 0.0), 5.0, true)
                 .runs(Pose::new(20.0, 0.0, 0.0))

@@ -25,6 +25,9 @@ pub const POSE_DT: f64 = 0.01;
 pub const POSE_OFFSET_US: i64 = 1_700;
 /// Range within which objects get lidar boxes, metres.
 pub const VISIBLE_RANGE: f64 = 100.0;
+/// Slowest speed at which a vehicle starts a lane change, m/s (slower, the cosine lateral
+/// profile turns the box across the old lane).
+pub const LC_MIN_SPEED: f64 = 5.0;
 /// Scene length in lidar frames (20 s).
 pub const SCENE_FRAMES: usize = 400;
 /// Ego: rear axle to box centre (Pacifica, nuplan-format §1.5).
@@ -439,6 +442,7 @@ fn occupancy(w: &World, veh: &[Vehicle], t: f64) -> Occupancy {
 /// One 20 Hz step of all vehicles: lane-change decisions, IDM, integration.
 fn step_vehicles(w: &World, veh: &mut [Vehicle], t: f64, ego: Option<(usize, &mut Vec<EgoStep>)>) {
     let occ = occupancy(w, veh, t);
+    let boxes: Vec<(P, f64)> = veh.iter().map(|v| v.box_pose(w, t)).collect();
     // lane changes (sequential, deterministic order)
     for i in 0..veh.len() {
         if veh[i].cat != Category::Vehicle || veh[i].lc.is_some() || t < veh[i].lc_next {
@@ -446,7 +450,7 @@ fn step_vehicles(w: &World, veh: &mut [Vehicle], t: f64, ego: Option<(usize, &mu
         }
         veh[i].lc_next = t + 1.0;
         let e = &w.elems[veh[i].elem];
-        if !matches!(e.kind, ElemKind::Lane(_)) || veh[i].v < 3.0 {
+        if !matches!(e.kind, ElemKind::Lane(_)) || veh[i].v < LC_MIN_SPEED {
             continue;
         }
         if veh[i].dist_to_junction(w) < veh[i].v * vehicle::LC_DURATION + 10.0 {
@@ -473,26 +477,24 @@ fn step_vehicles(w: &World, veh: &mut [Vehicle], t: f64, ego: Option<(usize, &mu
             continue;
         }
         let target = sides[veh[i].rng.below(sides.len())];
-        let (p, _) = veh[i].pose(w, t);
-        let s_t = w.elems[target].line.project(p);
-        let me = &veh[i];
-        let safe = occ[target].iter().all(|&(s, j)| {
-            let o = &veh[j];
-            if s >= s_t {
-                s - o.rear - s_t - me.front > (0.8 * me.v).max(6.0)
-            } else {
-                s_t - me.rear - s - o.front > (1.0 * o.v).max(6.0)
-            }
-        });
+        // room to move over without braking hard behind the current leader, and a clear gap
+        let room = lead.is_none_or(|l| l.gap > (veh[i].v * 1.0).max(8.0));
+        let safe = room && veh[i].lane_change_clear(i, target, w, veh, &boxes, t);
         if safe {
             veh[i].change_lane(w, target, t);
         }
     }
+    // (a lane change keeps the box where it was, so `boxes` still holds)
     let occ = occupancy(w, veh, t);
     let acc: Vec<f64> = (0..veh.len())
         .map(|i| {
             let v0 = veh[i].desired_speed(w);
             let lead = veh[i].lead(i, w, &occ, veh, t);
+            let lead = match (lead, veh[i].corridor_lead(i, w, veh, &boxes, t)) {
+                (Some(a), Some(b)) if b.gap < a.gap => Some(b),
+                (None, b) => b,
+                (a, _) => a,
+            };
             veh[i].idm(v0, lead)
         })
         .collect();
@@ -597,5 +599,213 @@ fn ego_facts(
         near_czone: near_static(Category::CzoneSign, 20.0),
         ego_on_crosswalk: w.crosswalks.iter().any(|c| point_in_ring(center, &c.ring)),
         elem_fid: elem.fid,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::names::location;
+    use crate::world::{build::build, layout::plan};
+
+    /// Corners of a box (centre, heading, length, width), shrunk by `margin` on each side.
+    fn corners(c: P, h: f64, l: f64, wd: f64, margin: f64) -> [P; 4] {
+        let (hl, hw) = (l / 2.0 - margin, wd / 2.0 - margin);
+        let (cs, sn) = (h.cos(), h.sin());
+        [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)].map(|(a, b)| {
+            [
+                c[0] + a * hl * cs - b * hw * sn,
+                c[1] + a * hl * sn + b * hw * cs,
+            ]
+        })
+    }
+
+    /// Separating-axis test of two convex quadrilaterals.
+    fn quads_overlap(a: &[P; 4], b: &[P; 4]) -> bool {
+        for q in [a, b] {
+            for k in 0..4 {
+                let (p0, p1) = (q[k], q[(k + 1) % 4]);
+                let n = [p0[1] - p1[1], p1[0] - p0[0]];
+                let proj = |r: &[P; 4]| {
+                    r.iter()
+                        .map(|p| p[0] * n[0] + p[1] * n[1])
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                            (lo.min(x), hi.max(x))
+                        })
+                };
+                let (a0, a1) = proj(a);
+                let (b0, b1) = proj(b);
+                if a1 < b0 || b1 < a0 {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// Steps the traffic of one log (as `simulate` does) and returns, per overlapping pair of
+    /// vehicle boxes (shrunk by 0.2 m), a description of where it happened.
+    fn vehicle_overlaps(seed: u64, loc: &str, seconds: f64) -> (usize, Vec<String>) {
+        let loc = location(loc).unwrap();
+        let w = build(&plan(), loc.left_hand);
+        let mut rng = Rng::new(seed, 1_000);
+        let mut veh = spawn::vehicles(&w, &mut rng, 1.0);
+        let mut t = -40.0;
+        while t < -1e-9 {
+            step_vehicles(&w, &mut veh, t, None);
+            t += DT;
+        }
+        let ego_i = spawn::insert_ego(&w, &mut veh, &mut rng);
+        let mut out = vec![];
+        let mut frames = 0;
+        let n = (seconds / DT) as usize;
+        for f in 0..n {
+            let t = f as f64 * DT;
+            let quads: Vec<[P; 4]> = veh
+                .iter()
+                .map(|v| {
+                    let (p, h) = v.box_pose(&w, t);
+                    corners(p, h, v.size[0], v.size[1], 0.2)
+                })
+                .collect();
+            let mut any = false;
+            for i in 0..veh.len() {
+                for j in i + 1..veh.len() {
+                    if quads_overlap(&quads[i], &quads[j]) {
+                        any = true;
+                        let d = |k: usize| {
+                            let v = &veh[k];
+                            let e = &w.elems[v.elem];
+                            format!(
+                                "{}{}:{:?}/{:?}{} v={:.1} s={:.1}",
+                                if k == ego_i { "EGO " } else { "" },
+                                e.fid,
+                                e.kind,
+                                e.turn,
+                                if v.lc.is_some() { " LC" } else { "" },
+                                v.v,
+                                v.s
+                            )
+                        };
+                        out.push(format!("t={t:.2} {} | {}", d(i), d(j)));
+                    }
+                }
+            }
+            frames += usize::from(any);
+            step_vehicles(&w, &mut veh, t, None);
+        }
+        (frames, out)
+    }
+
+    #[test]
+    fn vehicles_do_not_drive_into_each_other() {
+        // Before the corridor and lane-change checks: 298, 755 and 1 of these logs' 2,400
+        // frames had two vehicle boxes overlapping (cars entering a lane another connector also
+        // feeds, diverges, lane changes next to the ends of a lane).
+        let mut total = (0, 0);
+        for (seed, loc) in [
+            (1, "us-nv-las-vegas-strip"),
+            (2, "sg-one-north"),
+            (3, "us-ma-boston"),
+            (4, "us-pa-pittsburgh-hazelwood"),
+        ] {
+            let (frames, pairs) = vehicle_overlaps(seed, loc, 120.0);
+            for p in pairs.iter().take(5) {
+                eprintln!("{loc} {p}");
+            }
+            eprintln!(
+                "{loc}: {frames} of {} frames with an overlap",
+                (120.0 / DT) as usize
+            );
+            total = (total.0 + frames, total.1 + (120.0 / DT) as usize);
+        }
+        // a residue at junction corners (a turning box's swing) is tolerated: at most 0.1 %
+        assert!(
+            total.0 * 1000 <= total.1,
+            "vehicle boxes overlap in {} of {} frames",
+            total.0,
+            total.1
+        );
+    }
+
+    /// A car `s` metres along element `elem` of `w`, at speed `v`, with an empty plan.
+    fn car_at(w: &World, elem: usize, s: f64, v: f64) -> Vehicle {
+        let mut rng = Rng::new(5, 5);
+        let mut c = spawn::car(&mut rng, elem, s, v, 9);
+        c.size = [4.6, 1.9, 1.6];
+        c.front = 2.3;
+        c.rear = 2.3;
+        c.plan.clear();
+        let _ = w;
+        c
+    }
+
+    #[test]
+    fn corridor_sees_the_other_branch_of_a_diverge() {
+        let loc = location("us-nv-las-vegas-strip").unwrap();
+        let w = build(&plan(), loc.left_hand);
+        // a lane whose end splits into two connectors
+        let lane = (0..w.elems.len())
+            .find(|&e| matches!(w.elems[e].kind, ElemKind::Lane(_)) && w.elems[e].succ.len() >= 2)
+            .unwrap();
+        let (c1, c2) = (w.elems[lane].succ[0], w.elems[lane].succ[1]);
+        let len = w.elems[lane].line.len();
+        // A 1.5 m into branch c1; B 4 m before the end of the lane, planning branch c2
+        let a = car_at(&w, c1, 1.5, 2.0);
+        let mut b = car_at(&w, lane, len - 4.0, 8.0);
+        b.plan.push_back(c2);
+        b.plan.extend(w.elems[c2].succ.iter().copied());
+        let veh = vec![a, b];
+        let occ = occupancy(&w, &veh, 0.0);
+        let boxes: Vec<(P, f64)> = veh.iter().map(|v| v.box_pose(&w, 0.0)).collect();
+        // following its own elements only, B sees nothing of A
+        assert!(
+            veh[1]
+                .lead(1, &w, &occ, &veh, 0.0)
+                .is_none_or(|l| l.who != Some(0))
+        );
+        let l = veh[1]
+            .corridor_lead(1, &w, &veh, &boxes, 0.0)
+            .expect("A is in B's corridor");
+        assert_eq!(l.who, Some(0));
+        // bumper gap by hand: 4 m of lane + 1.5 m of branch between the centres (the branches
+        // have barely separated there), less the two half lengths
+        let expect = 4.0 + 1.5 - 2.3 - 2.3;
+        assert!((l.gap - expect).abs() < 0.6, "gap {} vs {expect}", l.gap);
+        // and A, ahead, does not brake for B behind it
+        assert!(
+            veh[0]
+                .corridor_lead(0, &w, &veh, &boxes, 0.0)
+                .is_none_or(|l| l.who != Some(1))
+        );
+    }
+
+    #[test]
+    fn lane_change_gap_counts_cars_past_the_end_of_the_target_lane() {
+        let loc = location("us-nv-las-vegas-strip").unwrap();
+        let w = build(&plan(), loc.left_hand);
+        // a lane with a right neighbour whose successor continues the road (not a junction)
+        let (lane, target) = (0..w.elems.len())
+            .filter(|&e| matches!(w.elems[e].kind, ElemKind::Lane(_)))
+            .find_map(|e| {
+                let r = w.elems[e].right?;
+                let s = *w.elems[r].succ.first()?;
+                (w.elems[s].junction.is_none()).then_some((e, r))
+            })
+            .unwrap();
+        let len = w.elems[lane].line.len();
+        let next = w.elems[target].succ[0];
+        let me = car_at(&w, lane, len - 6.0, 8.0);
+        // a car 1 m into the target's successor: its rear is ~1 m behind our front, on another
+        // element than the target lane itself
+        let other = car_at(&w, next, 1.0, 0.0);
+        let veh = vec![me, other];
+        let boxes: Vec<(P, f64)> = veh.iter().map(|v| v.box_pose(&w, 0.0)).collect();
+        assert!(!veh[0].lane_change_clear(0, target, &w, &veh, &boxes, 0.0));
+        // 40 m further on it is out of the way
+        let far = car_at(&w, w.elems[next].succ[0], 40.0, 0.0);
+        let veh = vec![veh[0].clone(), far];
+        let boxes: Vec<(P, f64)> = veh.iter().map(|v| v.box_pose(&w, 0.0)).collect();
+        assert!(veh[0].lane_change_clear(0, target, &w, &veh, &boxes, 0.0));
     }
 }

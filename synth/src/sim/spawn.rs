@@ -15,7 +15,7 @@ use crate::world::{ElemKind, World};
 /// Mean spacing between spawned vehicles at density 1, metres of lane.
 const SPACING_M: f64 = 75.0;
 
-fn car(rng: &mut Rng, elem: usize, s: f64, v: f64, seed: u64) -> Vehicle {
+pub(super) fn car(rng: &mut Rng, elem: usize, s: f64, v: f64, seed: u64) -> Vehicle {
     let truck = rng.chance(0.07);
     let size = if truck {
         [

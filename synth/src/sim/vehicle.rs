@@ -5,9 +5,23 @@ use std::collections::VecDeque;
 
 use carp_ingest::log::Category;
 
-use crate::geom::{P, wrap};
+use crate::geom::{P, dist, wrap};
 use crate::rng::Rng;
 use crate::world::{ElemKind, Light, World};
+
+/// Corridor look-ahead (`Vehicle::corridor_lead`): base metres plus metres per m/s of speed,
+/// capped.
+pub const CORRIDOR_BASE_M: f64 = 20.0;
+/// See `CORRIDOR_BASE_M`.
+pub const CORRIDOR_PER_MPS: f64 = 4.0;
+/// See `CORRIDOR_BASE_M`.
+pub const CORRIDOR_MAX_M: f64 = 100.0;
+/// Lateral clearance beyond the two half-widths within which a vehicle counts as in the corridor.
+pub const CORRIDOR_MARGIN_M: f64 = 0.5;
+
+/// Lateral distance from a lane's centreline within which a box centre counts as on the lane
+/// (lane-change gap check).
+pub const LC_LATERAL_M: f64 = 2.0;
 
 /// Lane-change duration, seconds.
 pub const LC_DURATION: f64 = 4.0;
@@ -223,6 +237,89 @@ impl Vehicle {
         best
     }
 
+    /// Nearest vehicle whose box lies in this vehicle's corridor ahead, on any element: the
+    /// traffic `lead` cannot see because it only looks along this vehicle's own lane-graph
+    /// elements (a car entering the same exit lane from another connector, one still ahead on
+    /// the other branch of a diverge, one crossing the junction after its phase ended, a lane
+    /// changer). `boxes` holds every vehicle's box centre and heading at the current time.
+    pub fn corridor_lead(
+        &self,
+        me: usize,
+        w: &World,
+        vehicles: &[Vehicle],
+        boxes: &[(P, f64)],
+        t: f64,
+    ) -> Option<Lead> {
+        let reach = (CORRIDOR_BASE_M + CORRIDOR_PER_MPS * self.v).min(CORRIDOR_MAX_M);
+        let (my_c, _) = boxes[me];
+        // the centreline ahead, sampled every metre from the reference point
+        let mut path: Vec<(P, f64)> = Vec::with_capacity(reach as usize + 2);
+        let (mut elem, mut s) = (self.elem, self.s);
+        let mut next = self.plan.iter();
+        let mut d = 0.0;
+        while d <= reach {
+            let line = &w.elems[elem].line;
+            if s > line.len() {
+                match next.next() {
+                    Some(&e) => {
+                        s -= line.len();
+                        elem = e;
+                        continue;
+                    }
+                    None => break,
+                }
+            }
+            path.push(line.at(s));
+            s += 1.0;
+            d += 1.0;
+        }
+        if path.len() < 2 {
+            return None;
+        }
+        let (my_hl, my_hw) = (self.size[0] / 2.0, self.size[1] / 2.0);
+        let mut best: Option<Lead> = None;
+        for (j, o) in vehicles.iter().enumerate() {
+            let (c, h) = boxes[j];
+            if j == me || dist(c, my_c) > reach + my_hl + o.size[0] {
+                continue;
+            }
+            let k = (0..path.len())
+                .min_by(|&a, &b| dist(path[a].0, c).total_cmp(&dist(path[b].0, c)))
+                .unwrap_or(0);
+            let (q, ph) = path[k];
+            let (dx, dy) = (c[0] - q[0], c[1] - q[1]);
+            let along = k as f64 + dx * ph.cos() + dy * ph.sin();
+            // a lane changer still sweeps the band between the new centreline and its offset
+            let lat = -dx * ph.sin() + dy * ph.cos();
+            let off = self.lc.map_or(0.0, |l| l.offset(t).0);
+            let lateral = if (off.min(0.0)..=off.max(0.0)).contains(&lat) {
+                0.0
+            } else {
+                lat.abs().min((lat - off).abs())
+            };
+            let dh = wrap(h - ph);
+            let (hl, hw) = (o.size[0] / 2.0, o.size[1] / 2.0);
+            let ext_lat = hl * dh.sin().abs() + hw * dh.cos().abs();
+            let ext_lon = hl * dh.cos().abs() + hw * dh.sin().abs();
+            // only what is ahead of this vehicle's centre and inside its width (plus a margin)
+            if along <= self.center_off || lateral > my_hw + ext_lat + CORRIDOR_MARGIN_M {
+                continue;
+            }
+            if k + 1 == path.len() && along - ext_lon > reach {
+                continue;
+            }
+            let gap = along - ext_lon - self.front;
+            if best.is_none_or(|b| gap < b.gap) {
+                best = Some(Lead {
+                    gap,
+                    v: (o.v * dh.cos()).max(0.0),
+                    who: Some(j),
+                });
+            }
+        }
+        best
+    }
+
     /// Desired speed here, lowered ahead of bends so the vehicle arrives at their speed.
     pub fn desired_speed(&self, w: &World) -> f64 {
         let e = &w.elems[self.elem];
@@ -295,6 +392,65 @@ impl Vehicle {
             d += w.elems[e].line.len();
         }
         f64::INFINITY
+    }
+
+    /// Whether lane `target` has room for this vehicle to move in: every vehicle on it, or
+    /// whose box is on its centreline extended past both ends (the elements before and after
+    /// it, a lane changer still crossing), is far enough ahead (0.8 s, at least 6 m) or behind
+    /// (1 s of its speed, at least 6 m). `boxes` holds every vehicle's box centre and heading.
+    pub fn lane_change_clear(
+        &self,
+        me: usize,
+        target: usize,
+        w: &World,
+        vehicles: &[Vehicle],
+        boxes: &[(P, f64)],
+        t: f64,
+    ) -> bool {
+        let line = &w.elems[target].line;
+        let (p, _) = self.pose(w, t);
+        let s_me = line.project(p);
+        let (p0, h0) = line.at(0.0);
+        let (p1, h1) = line.at(line.len());
+        vehicles.iter().enumerate().all(|(j, o)| {
+            if j == me {
+                return true;
+            }
+            let (c, h) = boxes[j];
+            // arc length along the target's centreline, extended linearly past its ends
+            let s_line = line.project(c);
+            let (q, hq) = line.at(s_line);
+            let along = if s_line <= 0.0 {
+                (c[0] - p0[0]) * h0.cos() + (c[1] - p0[1]) * h0.sin()
+            } else if s_line >= line.len() {
+                line.len() + (c[0] - p1[0]) * h1.cos() + (c[1] - p1[1]) * h1.sin()
+            } else {
+                s_line
+            };
+            let base = if s_line <= 0.0 {
+                (p0, h0)
+            } else if s_line >= line.len() {
+                (p1, h1)
+            } else {
+                (q, hq)
+            };
+            let lateral =
+                (-(c[0] - base.0[0]) * base.1.sin() + (c[1] - base.0[1]) * base.1.cos()).abs();
+            let aligned = wrap(h - hq).abs() < std::f64::consts::FRAC_PI_4;
+            let on_target = o.elem == target || (aligned && lateral < LC_LATERAL_M);
+            if !on_target || (along - s_me).abs() > 80.0 {
+                return true;
+            }
+            // o's centre relative to the centre this vehicle will have
+            let along = along - o.center_off;
+            let s_c = s_me + self.center_off;
+            let (o_half, me_half) = (o.size[0] / 2.0, self.size[0] / 2.0);
+            if along >= s_c {
+                along - o_half - s_c - me_half > (0.8 * self.v).max(6.0)
+            } else {
+                s_c - me_half - along - o_half > (1.0 * o.v).max(6.0)
+            }
+        })
     }
 
     /// Starts a lane change to neighbour element `target` at time `t`.
