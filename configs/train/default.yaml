@@ -40,6 +40,10 @@ ablation:
   reward_displacement: true
   reward_collision: true
   reward_drivable: true
+  # Not in the paper (off = its reward): count only at-fault collisions (the devkit's classes)
+  # and add -1 for entering a red connector past its stop line, as the rule selector does.
+  reward_collision_at_fault: false
+  reward_red_light: false
   coord_transform: true
   knn: true
   mode_dropout: true
