@@ -271,6 +271,29 @@ pub fn synthetic_batch(cfg: &FeatureConfig, size: usize, seed: u64) -> Batch {
     b
 }
 
+/// The tiny batch (one sample) with map element 0 turned into a connector along y = 0 from
+/// x = 10 to 30 (5 centre points 5 m apart) whose traffic light is `light` (2 = red), and no
+/// agents; returns the batch and its (agents, history frames, future steps).
+pub fn batch_with_connector(light: f32) -> (Batch, (usize, usize, usize)) {
+    let cfg = tiny_features();
+    let mut batch = synthetic_batch(&cfg, 1, 4);
+    batch.agents_mask.iter_mut().for_each(|m| *m = false);
+    let np = cfg.points_per_element;
+    for p in 0..3 * np {
+        let o = p * D_M;
+        if p < np {
+            batch.map_lanes[o] = 10.0 + 5.0 * p as f32;
+            batch.map_lanes[o + 1] = 0.0;
+        }
+        batch.map_lanes[o + 5] = 1.0;
+        batch.map_lanes[o + 6] = light;
+    }
+    (
+        batch,
+        (cfg.num_agents, cfg.history_frames, cfg.future_steps),
+    )
+}
+
 /// Serialises tests that touch burn's process-global device RNG (model construction, dropout),
 /// so a determinism test is not disturbed by tests running beside it.
 #[cfg(test)]
@@ -305,27 +328,4 @@ mod tests {
             assert_eq!(end_y, lane_y(b.mode_lat[s] as usize));
         }
     }
-}
-
-/// The tiny batch (one sample) with map element 0 turned into a connector along y = 0 from
-/// x = 10 to 30 (5 centre points 5 m apart) whose traffic light is `light` (2 = red), and no
-/// agents; returns the batch and its (agents, history frames, future steps).
-pub fn batch_with_connector(light: f32) -> (Batch, (usize, usize, usize)) {
-    let cfg = tiny_features();
-    let mut batch = synthetic_batch(&cfg, 1, 4);
-    batch.agents_mask.iter_mut().for_each(|m| *m = false);
-    let np = cfg.points_per_element;
-    for p in 0..3 * np {
-        let o = p * D_M;
-        if p < np {
-            batch.map_lanes[o] = 10.0 + 5.0 * p as f32;
-            batch.map_lanes[o + 1] = 0.0;
-        }
-        batch.map_lanes[o + 5] = 1.0;
-        batch.map_lanes[o + 6] = light;
-    }
-    (
-        batch,
-        (cfg.num_agents, cfg.history_frames, cfg.future_steps),
-    )
 }
