@@ -31,7 +31,7 @@ fn build_real_cache(root: &Path, cfg: &FeatureConfig) -> PathBuf {
     let syn = root.join("synth");
     synth(&SynthOptions {
         out: syn.clone(),
-        seed: 5,
+        seed: 9,
         logs: 1,
         minutes_per_log: 2.0,
         location: LOCATION.into(),
@@ -147,7 +147,14 @@ impl Cmp<'_> {
         let r = slice(&self.batch.anchor, self.b, &[3]);
         let p = flat(self.py, "anchor", &[3]);
         for (i, (a, v)) in r.iter().zip(&p).enumerate() {
-            assert_eq!(Some(*a), v.as_f64(), "{}: anchor[{i}]", self.token);
+            // float64 end to end, so equal up to serde_json's default float parsing, which is
+            // documented as best-effort (within one ulp; exact only with `float_roundtrip`).
+            let v = v.as_f64().unwrap_or(f64::NAN);
+            assert!(
+                (*a - v).abs() <= 2.0 * f64::EPSILON * a.abs().max(1.0),
+                "{}: anchor[{i}] carp {a:e} python {v:e}",
+                self.token
+            );
         }
         self.compared += 3;
     }
