@@ -34,17 +34,47 @@ echo "== 5. inspect + render"
 "$CARP" inspect "$OUT/cache"
 "$CARP" render "$OUT/cache" -o "$OUT/sample.png"
 
-echo "== 6. train: transition model, then IL and RL planners (small config, CPU)"
+echo "== 6. train: transition model + IL planner, then the RL planner (PPO from the IL planner; small config, CPU)"
 sed "s/^  max_steps: .*/  max_steps: $STEPS/" configs/train/small.yaml > "$OUT/small.yaml"
 sed "s/^  stage: .*/  stage: il/" "$OUT/small.yaml" > "$OUT/small-il.yaml"
-"$CARP" train --config "$OUT/small-il.yaml" --cache "$OUT/cache" --out "$OUT/run-il"
-"$CARP" train --config "$OUT/small.yaml" --cache "$OUT/cache" --out "$OUT/run-rl" \
+"$CARP" train --config "$OUT/small-il.yaml" --cache "$OUT/cache" --out "$OUT/run-il" \
   --transition-steps "$STEPS"
+IL="$OUT/run-il/checkpoints/$(cat "$OUT/run-il/checkpoints/latest")"
+# The CPU recipe's RL settings (configs/train/cpu-rl.yaml), started from the IL planner.
+sed -e "s/^  max_steps: .*/  max_steps: $STEPS/" -e "s|^training:|training:\n  init_from: $IL|" \
+  configs/train/cpu-rl.yaml > "$OUT/rl.yaml"
+"$CARP" train --config "$OUT/rl.yaml" --cache "$OUT/cache" --out "$OUT/run-rl"
 
-echo "== 7. eval: open loop (trained planners) and closed loop (expert, CV, IDM and the RL planner at 1 Hz; CLS-NR, and the devkit OLS on the same scenarios)"
-"$CARP" eval open-loop --run "$OUT/run-il" --cache "$OUT/cache"
-"$CARP" eval open-loop --run "$OUT/run-rl" --cache "$OUT/cache"
+echo "== 7. eval: open loop (trained planners, validation log) and closed loop (expert, CV, IDM, IL and RL; learned planners at 1 Hz; CLS-NR, and the devkit OLS on the same scenarios)"
+for r in il rl; do
+  "$CARP" eval open-loop --run "$OUT/run-$r" --cache "$OUT/cache"
+  "$CARP" eval open-loop --run "$OUT/run-$r" --cache "$OUT/cache" --json > "$OUT/open-loop-$r.json"
+done
 "$CARP" eval closed-loop --index "$OUT/cache/index.arrow" --maps "$OUT/synth/maps" \
   --out "$OUT/eval" --max-scenarios 12 --run "$OUT/run-rl" --one-hz --ols
+"$CARP" eval closed-loop --index "$OUT/cache/index.arrow" --maps "$OUT/synth/maps" \
+  --out "$OUT/eval-il" --max-scenarios 12 --planners "" --run "$OUT/run-il" --one-hz --ols
 
+echo "== results (closed loop and OLS: 12 scenarios of the demo's logs; ADE: the validation log)"
+python3 - "$OUT" <<'PY' | tee "$OUT/results.md"
+import json, sys
+out = sys.argv[1]
+def rows(path):
+    r = {}
+    for line in open(path).read().splitlines()[2:]:
+        c = [x.strip() for x in line.strip("|").split("|")]
+        r[c[0]] = c[2]
+    return r
+cls, ols = rows(f"{out}/eval/summary.md"), rows(f"{out}/eval/ols.md")
+cls["il"] = rows(f"{out}/eval-il/summary.md")["model"]
+ols["il"] = rows(f"{out}/eval-il/ols.md")["model"]
+cls["rl"], ols["rl"] = cls.pop("model"), ols.pop("model")
+ol = {r: json.load(open(f"{out}/open-loop-{r}.json")) for r in ("il", "rl")}
+ade = {"cv": ol["il"]["cv_ade"], "il": ol["il"]["ade"], "rl": ol["rl"]["ade"]}
+print("| planner | CLS-NR | OLS | open-loop ADE [m] |")
+print("|---|---|---|---|")
+for p in ("expert", "cv", "idm", "il", "rl"):
+    a = f"{ade[p]:.2f}" if p in ade else "-"
+    print(f"| {p} | {cls[p]} | {ols[p]} | {a} |")
+PY
 echo "== done. Picture of a sample: $OUT/sample.png"

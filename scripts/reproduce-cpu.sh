@@ -7,25 +7,26 @@
 # (devkit OLS) and carp's open-loop ADE on the held-out cache. Writes OUT/results.md.
 #
 # Usage: scripts/reproduce-cpu.sh [OUT]   (default out/reproduce-cpu; reruns resume)
-# Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=4 MINUTES=3 TM_STEPS=600 RL_STEPS=400
-#   IL_EPOCHS=6 SCENARIOS=24 OL_BATCHES=10 ABLATION=1 (0 skips the vanilla-RL run)
-#   RULES=1 (0 skips the RL run with the rule selector's reward terms, configs/train/cpu-rl-rules.yaml)
-# Learned planners are scored CLS-NR + OLS; CLS-R (reactive agents) for the baselines only, which
-# keeps the evaluation under an hour on 2 cores (54 min measured on a loaded box).
+# Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=12 MINUTES=3 TM_STEPS=600 RL_STEPS=400
+#   IL_EPOCHS=6 SCENARIOS=96 (12 held-out logs give 84) OL_BATCHES=10 ABLATION=1 (0 skips the vanilla-RL run)
+#   RULES=0 (1 adds the RL run with the rule selector's reward terms, configs/train/cpu-rl-rules.yaml)
+# Learned planners are scored CLS-NR + OLS; CLS-R (reactive agents) for the baselines only. 24
+# held-out scenarios could not rank planners closer than ~0.1 (single scenarios flip between 0 and 1),
+# hence 84; each learned planner then takes ~10 min of closed loop on 2 quiet cores, plus its OLS.
 #   CARP=path/to/carp (default: a release build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-out/reproduce-cpu}"
 TRAIN_LOGS="${TRAIN_LOGS:-24}"
-EVAL_LOGS="${EVAL_LOGS:-4}"
+EVAL_LOGS="${EVAL_LOGS:-12}"
 MINUTES="${MINUTES:-3}"
 TM_STEPS="${TM_STEPS:-600}"
 RL_STEPS="${RL_STEPS:-400}"
 IL_EPOCHS="${IL_EPOCHS:-6}"
-SCENARIOS="${SCENARIOS:-24}"
+SCENARIOS="${SCENARIOS:-96}"
 OL_BATCHES="${OL_BATCHES:-10}"
 ABLATION="${ABLATION:-1}"
-RULES="${RULES:-1}"
+RULES="${RULES:-0}"
 if [ -z "${CARP:-}" ]; then
   cargo build --release --locked --workspace --bins
   CARP="${CARGO_TARGET_DIR:-target}/release/carp"

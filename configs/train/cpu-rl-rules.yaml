@@ -16,6 +16,10 @@ training:
   max_steps: 400
   checkpoint_every: 200
   seed: 0
+  rl_il_weight: 10.0
+ppo:
+  value_detach: true
+  value_warmup_steps: 100
 ablation:
   reward_collision_at_fault: true
   reward_red_light: true

@@ -13,5 +13,9 @@ training:
   max_steps: 400
   checkpoint_every: 200
   seed: 0
+  rl_il_weight: 10.0
+ppo:
+  value_detach: true
+  value_warmup_steps: 100
 ablation:
   autoregression: vanilla

@@ -3,6 +3,11 @@
 # At CPU scale PPO from a random generator did not learn to drive in 600 steps (CLS-NR 0.159 against
 # IL 0.512 / CV 0.529, docs/planner-diagnostics.md), so the recipe starts PPO from IL; lr 1e-4 (the
 # paper's) keeps it near the IL policy.
+# Three settings the paper does not name (docs/planner-diagnostics.md, "Critic warm-up"): the value
+# head starts untrained and its loss (weight 3, returns in metres) was ~25x the policy term through
+# the shared decoder, so it reads a gradient-stopped decoder output and trains alone for the first
+# 100 steps; and the IL loss (weight 10) stays on beside PPO as an anchor: without it the sampled
+# rollouts leave the drivable area 4-8x more often in the second epoch.
 model:
   d_model: 64
   layers: 1
@@ -16,3 +21,7 @@ training:
   max_steps: 400
   checkpoint_every: 200
   seed: 0
+  rl_il_weight: 10.0
+ppo:
+  value_detach: true
+  value_warmup_steps: 100

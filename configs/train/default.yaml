@@ -25,6 +25,7 @@ training:
   checkpoint_every: 1000
   selector_weight: 1.0
   il_weight: 1.0
+  rl_il_weight: 0.0    # IL loss added to PPO in the RL stage (0 = PPO alone, the paper's text)
   side_task_weight: 1.0
   grad_clip_norm: 0.0  # per-parameter gradient norm clip, 0 = off (the paper names none)
 ppo:
@@ -36,6 +37,10 @@ ppo:
   entropy_weight: 0.001
   update_interval: 8   # pi_old refresh interval I
   normalize_advantages: true
+  # Not in the paper (off = its shared trunk, no warm-up): the value head reads a
+  # gradient-stopped decoder output, and the first n PPO steps train only the value head.
+  value_detach: false
+  value_warmup_steps: 0
 ablation:
   reward_displacement: true
   reward_collision: true

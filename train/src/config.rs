@@ -111,6 +111,10 @@ pub struct TrainingConfig {
     pub selector_weight: f64,
     /// Weight of the IL generator loss.
     pub il_weight: f64,
+    /// Weight of the IL generator loss added to PPO in the RL stage, which anchors the policy
+    /// to the expert while it explores; 0 = PPO alone (the paper's text; its table lists an IL
+    /// weight of 1 without saying which stage uses it).
+    pub rl_il_weight: f64,
     /// Weight of the selector side task relative to the cross-entropy.
     pub side_task_weight: f64,
     /// Clip each parameter's gradient to this L2 norm before the AdamW step (0 = off, as the
@@ -138,6 +142,7 @@ impl Default for TrainingConfig {
             checkpoint_every: 1000,
             selector_weight: 1.0,
             il_weight: 1.0,
+            rl_il_weight: 0.0,
             side_task_weight: 1.0,
             grad_clip_norm: 0.0,
         }
@@ -165,6 +170,13 @@ pub struct PpoConfig {
     /// Normalise advantages per batch (zero mean, unit std) as common PPO implementations do;
     /// the paper does not say.
     pub normalize_advantages: bool,
+    /// The value head reads a gradient-stopped copy of the decoder output, so the value loss
+    /// (weight 3 on returns in metres, ~25x the policy term from an IL start) trains only the
+    /// value head and cannot move the policy's features; the paper shares them (false).
+    pub value_detach: bool,
+    /// First n PPO steps train only the value head (policy, selector and trunk frozen), so the
+    /// advantages are not noise when the policy starts moving; 0 = off (the paper names none).
+    pub value_warmup_steps: u64,
 }
 
 impl Default for PpoConfig {
@@ -178,6 +190,8 @@ impl Default for PpoConfig {
             entropy_weight: 0.001,
             update_interval: 8,
             normalize_advantages: true,
+            value_detach: false,
+            value_warmup_steps: 0,
         }
     }
 }
@@ -352,6 +366,7 @@ impl TrainConfig {
             ("training.min_lr", t.min_lr),
             ("training.selector_weight", t.selector_weight),
             ("training.il_weight", t.il_weight),
+            ("training.rl_il_weight", t.rl_il_weight),
             ("training.side_task_weight", t.side_task_weight),
             ("ppo.clip", p.clip),
             ("ppo.value_weight", p.value_weight),

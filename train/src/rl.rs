@@ -220,12 +220,17 @@ pub type PpoParts = [f32; 3];
 /// (`0..T'` gives the whole loss). Each term is a sum over the range's views divided by the
 /// view count of all steps, so the losses of the chunks of [`ppo_chunks`] add up to the loss of
 /// all steps at once and their gradients may be accumulated chunk by chunk.
+///
+/// `frozen` (the critic warm-up) is the same planner without autodiff and the batch on its
+/// device: the trunk runs there and only the value head, on those features, builds a graph, so
+/// the loss is the value term alone (the policy and entropy parts are reported as 0).
 pub fn ppo_loss(
     planner: &Planner,
     bt: &BatchTensors,
     exp: &Experience,
     cfg: &TrainConfig,
     range: std::ops::Range<usize>,
+    frozen: Option<(&Planner, &BatchTensors)>,
 ) -> (Tensor<1>, PpoParts) {
     let dev = bt.routes.device();
     let steps = exp.views.len();
@@ -233,12 +238,6 @@ pub fn ppo_loss(
     let total = (b * steps).max(1) as f64;
     let x = b * range.len();
     // Step-major order x = t * B + s, as ViewState::cat lays the views out.
-    let views = ViewState::cat(
-        exp.views[range.clone()]
-            .iter()
-            .map(|v| view_to_device(v, &dev))
-            .collect(),
-    );
     let perm = |v: &[f32], w: usize| -> Vec<f32> {
         range
             .clone()
@@ -248,19 +247,37 @@ pub fn ppo_loss(
     };
     let rep = |v: &[f32]| -> Vec<f32> { range.clone().flat_map(|_| v.iter().copied()).collect() };
     let up1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [x]), &dev);
-    let actions = Tensor::<2>::from_data(TensorData::new(perm(&exp.actions, 3), [x, 3]), &dev);
-    let scene = IvmScene::new(bt);
-    let enc = planner.generator_backbone(cfg.ablation.backbone_sharing);
-    let o = planner.generator.step(
-        enc,
-        &scene,
-        &views,
-        up1(rep(&exp.spec.lon)),
-        up1(rep(&exp.spec.route_keep)),
-        up1(rep(&exp.spec.hist_keep)),
-    );
-    let lp_new = log_prob(actions, o.mean, o.log_std.clone());
+    let step_of = |p: &Planner, bt: &BatchTensors| {
+        let d = bt.routes.device();
+        let on = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [x]), &d);
+        let views = ViewState::cat(
+            exp.views[range.clone()]
+                .iter()
+                .map(|v| view_to_device(v, &d))
+                .collect(),
+        );
+        p.generator.step(
+            p.generator_backbone(cfg.ablation.backbone_sharing),
+            &IvmScene::new(bt),
+            &views,
+            on(rep(&exp.spec.lon)),
+            on(rep(&exp.spec.route_keep)),
+            on(rep(&exp.spec.hist_keep)),
+        )
+    };
     let share = (x as f64 / total) as f32;
+    let ret = up1(perm(&exp.ret, 1));
+    if let Some((inner, bt_plain)) = frozen {
+        let features = step_of(inner, bt_plain).features;
+        let features = Tensor::<2>::from_data(features.into_data(), &dev);
+        let v = planner.generator.value.forward(features).reshape([x]);
+        let value = (v - ret).powi_scalar(2).mean().mul_scalar(share);
+        let parts = [0.0, scalar(value.clone()), 0.0];
+        return (value.mul_scalar(cfg.ppo.value_weight), parts);
+    }
+    let o = step_of(planner, bt);
+    let actions = Tensor::<2>::from_data(TensorData::new(perm(&exp.actions, 3), [x, 3]), &dev);
+    let lp_new = log_prob(actions, o.mean, o.log_std.clone());
     let policy = clipped_policy_loss(
         lp_new,
         up1(perm(&exp.logp_old, 1)),
@@ -268,10 +285,7 @@ pub fn ppo_loss(
         cfg.ppo.clip as f32,
     )
     .mul_scalar(share);
-    let value = (o.value - up1(perm(&exp.ret, 1)))
-        .powi_scalar(2)
-        .mean()
-        .mul_scalar(share);
+    let value = (o.value - ret).powi_scalar(2).mean().mul_scalar(share);
     let ent = entropy(o.log_std).mean().mul_scalar(share);
     let parts = [
         scalar(policy.clone()),
@@ -371,13 +385,13 @@ mod tests {
             &mut rng,
             &testkit::drivable,
         );
-        let (whole, whole_parts) = ppo_loss(&planner, &bt, &exp, &cfg, 0..4);
+        let (whole, whole_parts) = ppo_loss(&planner, &bt, &exp, &cfg, 0..4, None);
         let whole_v = scalar(whole.clone());
         let g_whole = GradientsParams::from_grads(whole.backward(), &planner);
         let mut acc = GradientsAccumulator::<Planner>::new();
         let (mut sum_v, mut sum_parts) = (0.0f32, [0.0f32; 3]);
         for r in [0..1, 1..3, 3..4] {
-            let (l, p) = ppo_loss(&planner, &bt, &exp, &cfg, r);
+            let (l, p) = ppo_loss(&planner, &bt, &exp, &cfg, r, None);
             sum_v += scalar(l.clone());
             sum_parts.iter_mut().zip(p).for_each(|(a, v)| *a += v);
             acc.accumulate(

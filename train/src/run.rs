@@ -143,6 +143,7 @@ fn step_grads(
     dev_ad: &Device,
     rng: &mut Rng,
     drivable: DrivableFn<'_>,
+    step: u64,
 ) -> Result<(GradientsParams, f32, LossValues)> {
     let d = Dims::from_config(&cfg.features);
     let bt = BatchTensors::from_batch(batch, &d, dev_ad)?;
@@ -155,8 +156,15 @@ fn step_grads(
     let drop = DropoutDraw::draw(cfg, batch.size, d.l, rng, true);
     let bt_plain = BatchTensors::from_batch(batch, &d, dev)?;
     let (pred_ad, pred_host) = frozen_predictions(planner, &bt_plain, dev_ad);
-    let (sel, mut vals) = selector_loss(planner, &bt, cfg, &drop);
-    let mut total = backprop(&mut acc, planner, sel);
+    // Critic warm-up: the first PPO steps train the value head alone. Nothing else may build
+    // an autodiff graph then: a graph that never meets `backward` is never freed.
+    let warmup = cfg.training.stage == Stage::Rl && step < cfg.ppo.value_warmup_steps;
+    let (mut total, mut vals) = if warmup {
+        (0.0, vec![])
+    } else {
+        let (sel, vals) = selector_loss(planner, &bt, cfg, &drop);
+        (backprop(&mut acc, planner, sel), vals)
+    };
     if cfg.training.stage == Stage::Il {
         let mut l1 = 0.0f32;
         for samples in il_chunks(batch.size, cfg.model.d_model) {
@@ -182,12 +190,26 @@ fn step_grads(
             drivable,
         );
         let mut parts = [0.0f32; 3];
+        let inner = warmup.then(|| planner.valid());
+        let frozen = inner.as_ref().map(|p| (p, &bt_plain));
         for range in ppo_chunks(batch.size, exp.views.len(), cfg.model.d_model) {
-            let (loss, p) = ppo_loss(planner, &bt, &exp, cfg, range);
+            let (loss, p) = ppo_loss(planner, &bt, &exp, cfg, range, frozen);
             total += backprop(&mut acc, planner, loss);
             parts.iter_mut().zip(p).for_each(|(a, v)| *a += v);
         }
         vals.extend(ppo_values(parts, &exp));
+        if !warmup && cfg.training.rl_il_weight > 0.0 {
+            // The IL anchor: the expert's L1 loss on the positive mode beside PPO.
+            let mut c = cfg.clone();
+            c.training.il_weight = cfg.training.rl_il_weight;
+            let mut l1 = 0.0f32;
+            for samples in il_chunks(batch.size, cfg.model.d_model) {
+                let (gen_, v) = il_generator_loss_part(planner, &bt, &pred_ad, &c, &drop, samples);
+                total += backprop(&mut acc, planner, gen_);
+                l1 += v;
+            }
+            vals.push(("generator_l1", l1));
+        }
     }
     Ok((acc.grads(), total, vals))
 }
@@ -320,6 +342,7 @@ where
                 &dev_ad,
                 &mut state.rng,
                 opts.drivable,
+                state.step,
             )?;
             if !lv.is_finite() {
                 return Err(TrainError::NonFinite {
@@ -445,8 +468,18 @@ pub fn bench_stage(
     let mut rng = Rng::new(c.training.seed);
     let old = planner.valid();
     let mut run_step = |planner: Planner| -> Result<Planner> {
-        let (grads, _, _) =
-            step_grads(&planner, &old, batch, &c, &dev, &dev_ad, &mut rng, drivable)?;
+        // u64::MAX: past any critic warm-up, so the full step is timed.
+        let (grads, _, _) = step_grads(
+            &planner,
+            &old,
+            batch,
+            &c,
+            &dev,
+            &dev_ad,
+            &mut rng,
+            drivable,
+            u64::MAX,
+        )?;
         let p = optim.step(c.training.lr, planner, grads);
         let _ = dev.sync();
         Ok(p)
@@ -483,10 +516,11 @@ pub fn first_losses(
     let mut rng = Rng::new(c.training.seed);
     let old = planner.valid();
     let mut out = Vec::with_capacity(batches.len());
-    for batch in batches {
+    for (i, batch) in batches.iter().enumerate() {
         check_batch(batch, &dims)?;
-        let (grads, loss, _) =
-            step_grads(&planner, &old, batch, &c, &dev, &dev_ad, &mut rng, drivable)?;
+        let (grads, loss, _) = step_grads(
+            &planner, &old, batch, &c, &dev, &dev_ad, &mut rng, drivable, i as u64,
+        )?;
         out.push(loss);
         planner = optim.step(c.training.lr, planner, grads);
     }
@@ -703,6 +737,99 @@ mod training_tests {
         assert_eq!(validation_loss(&loaded, &batch, &cfg, &dev).unwrap(), want);
         assert_ne!(before, want);
         assert_eq!(checkpoint::latest(dir.path()).unwrap(), Some(ck));
+    }
+
+    /// Every float parameter of a module, flattened in visiting order.
+    fn params<M: Module>(m: &M) -> Vec<f32> {
+        struct Flat(Vec<f32>);
+        impl burn::module::ModuleVisitor for Flat {
+            fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<Tensor<D>>) {
+                self.0
+                    .extend(p.val().into_data().try_to_vec::<f32>().unwrap());
+            }
+        }
+        let mut f = Flat(vec![]);
+        m.visit(&mut f);
+        f.0
+    }
+
+    /// One RL optimiser step at `step` from a fresh planner; returns (before, after).
+    fn one_rl_step(cfg: &TrainConfig, step: u64) -> (Planner, Planner) {
+        let _g = testkit::rng_lock();
+        let dev = Device::flex();
+        let dev_ad = autodiff_device(&dev);
+        dev_ad.seed(cfg.training.seed);
+        let planner = Planner::new(cfg, &dev_ad);
+        let old = planner.valid();
+        let batch = testkit::synthetic_batch(&cfg.features, 4, 3);
+        let mut rng = Rng::new(1);
+        let (grads, _, _) = step_grads(
+            &planner,
+            &old,
+            &batch,
+            cfg,
+            &dev,
+            &dev_ad,
+            &mut rng,
+            &testkit::drivable,
+            step,
+        )
+        .unwrap();
+        let after = optimizer(cfg).step(cfg.training.lr, planner.clone(), grads);
+        (planner, after)
+    }
+
+    #[test]
+    fn critic_warmup_moves_only_the_value_head() {
+        let mut cfg = tiny_cfg(Stage::Rl);
+        cfg.ppo.value_warmup_steps = 5;
+        let (a, b) = one_rl_step(&cfg, 4);
+        assert_ne!(params(&a.generator.value), params(&b.generator.value));
+        assert_eq!(params(&a.generator.policy), params(&b.generator.policy));
+        assert_eq!(params(&a.generator.decoder), params(&b.generator.decoder));
+        assert_eq!(params(&a.generator.backbone), params(&b.generator.backbone));
+        assert_eq!(params(&a.selector), params(&b.selector));
+        // Past the warm-up the policy moves again.
+        let (a, b) = one_rl_step(&cfg, 5);
+        assert_ne!(params(&a.generator.policy), params(&b.generator.policy));
+        assert_ne!(params(&a.selector), params(&b.selector));
+    }
+
+    #[test]
+    fn detached_value_loss_does_not_reach_the_decoder() {
+        // Only the value term has a weight (and no weight decay), so whatever moves the
+        // decoder comes from the value loss.
+        let mut cfg = tiny_cfg(Stage::Rl);
+        cfg.ppo.policy_weight = 0.0;
+        cfg.ppo.entropy_weight = 0.0;
+        cfg.training.weight_decay = 0.0;
+        let (a, b) = one_rl_step(&cfg, 0);
+        assert_ne!(params(&a.generator.decoder), params(&b.generator.decoder));
+        cfg.ppo.value_detach = true;
+        let (a, b) = one_rl_step(&cfg, 0);
+        assert_eq!(params(&a.generator.decoder), params(&b.generator.decoder));
+        assert_eq!(params(&a.generator.policy), params(&b.generator.policy));
+        assert_ne!(params(&a.generator.value), params(&b.generator.value));
+    }
+
+    #[test]
+    fn rl_il_anchor_is_the_only_policy_gradient_when_ppo_terms_are_off() {
+        // PPO's policy and entropy terms off, the value head detached, no weight decay: the
+        // generator's policy head moves only through the IL anchor.
+        let mut cfg = tiny_cfg(Stage::Rl);
+        cfg.ppo.policy_weight = 0.0;
+        cfg.ppo.entropy_weight = 0.0;
+        cfg.ppo.value_detach = true;
+        cfg.training.weight_decay = 0.0;
+        let (a, b) = one_rl_step(&cfg, 0);
+        assert_eq!(params(&a.generator.policy), params(&b.generator.policy));
+        cfg.training.rl_il_weight = 1.0;
+        let (a, b) = one_rl_step(&cfg, 0);
+        assert_ne!(params(&a.generator.policy), params(&b.generator.policy));
+        // ... and not during the critic warm-up.
+        cfg.ppo.value_warmup_steps = 1;
+        let (a, b) = one_rl_step(&cfg, 0);
+        assert_eq!(params(&a.generator.policy), params(&b.generator.policy));
     }
 
     #[test]

@@ -30,6 +30,8 @@ pub struct StepOutput {
     pub log_std: Tensor<2>,
     /// [X] value.
     pub value: Tensor<1>,
+    /// [X, D] decoder output both heads read (for a value-only update on frozen features).
+    pub features: Tensor<2>,
 }
 
 /// The generator network.
@@ -60,6 +62,9 @@ pub struct Generator {
     /// Log-std clamp.
     #[module(skip)]
     pub log_std_range: (f32, f32),
+    /// Value head on a gradient-stopped decoder output (`ppo.value_detach`).
+    #[module(skip)]
+    pub value_detach: bool,
 }
 
 impl Generator {
@@ -96,6 +101,7 @@ impl Generator {
             consistent: a.autoregression == Autoregression::Consistent,
             lon_lat: a.mode_type == ModeType::LonLat,
             log_std_range: (cfg.model.log_std_min as f32, cfg.model.log_std_max as f32),
+            value_detach: cfg.ppo.value_detach,
         }
     }
 
@@ -150,11 +156,17 @@ impl Generator {
         let log_std = (p.slice([0..x, 3..6]) + INIT_LOG_STD)
             .clamp(self.log_std_range.0, self.log_std_range.1)
             + scale.log();
-        let value = self.value.forward(out).reshape([x]);
+        let value_in = if self.value_detach {
+            out.clone().detach()
+        } else {
+            out.clone()
+        };
+        let value = self.value.forward(value_in).reshape([x]);
         StepOutput {
             mean,
             log_std,
             value,
+            features: out,
         }
     }
 }
