@@ -2,7 +2,9 @@
 # The main job end to end on generated nuPlan-format data:
 # synth -> ingest -> cache build -> verify -> inspect -> render -> train (IL + RL) -> eval.
 # Usage: scripts/demo.sh [OUT]   (default out/demo). Reruns resume / reuse what is there.
-# Env: CARP=path/to/carp skips the release build and runs that binary.
+# Env: CARP=path/to/carp skips the build and runs that binary. The build is cargo's dev profile:
+# Cargo.toml builds every dependency and the hot crates (sim, train, synth) at opt-level 3 there,
+# and it is the build scripts/test.sh makes, so a fresh machine compiles burn + arrow once.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-out/demo}"
@@ -11,9 +13,9 @@ MINUTES="${CARP_DEMO_MINUTES:-3}"
 STEPS="${CARP_DEMO_STEPS:-150}"
 
 if [ -z "${CARP:-}" ]; then   # CARP=path/to/carp runs an already built binary instead
-  echo "== build (release)"
-  cargo build --release --locked -p carp-tools
-  CARP="${CARGO_TARGET_DIR:-target}/release/carp"
+  echo "== build (dev profile, dependencies optimised)"
+  cargo build --locked -p carp-tools
+  CARP="${CARGO_TARGET_DIR:-target}/debug/carp"
 fi
 
 echo "== 1. synth: $LOGS logs x $MINUTES min of nuPlan-format data"

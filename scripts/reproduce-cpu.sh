@@ -13,7 +13,9 @@
 # Learned planners are scored CLS-NR + OLS; CLS-R (reactive agents) for the baselines only. 24
 # held-out scenarios could not rank planners closer than ~0.1 (single scenarios flip between 0 and 1),
 # hence 84; each learned planner then takes ~10 min of closed loop on 2 quiet cores, plus its OLS.
-#   CARP=path/to/carp (default: a release build)
+#   CARP=path/to/carp (default: the dev-profile build `cargo build` makes, which optimises the
+#   dependencies and the hot crates (sim, train, synth) at opt-level 3 and shares its target folder
+#   with scripts/test.sh, so a fresh machine builds once)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-out/reproduce-cpu}"
@@ -28,8 +30,8 @@ OL_BATCHES="${OL_BATCHES:-10}"
 ABLATION="${ABLATION:-1}"
 RULES="${RULES:-0}"
 if [ -z "${CARP:-}" ]; then
-  cargo build --release --locked --workspace --bins
-  CARP="${CARGO_TARGET_DIR:-target}/release/carp"
+  cargo build --locked -p carp-tools
+  CARP="${CARGO_TARGET_DIR:-target}/debug/carp"
 fi
 mkdir -p "$OUT"
 T0=$(date +%s)

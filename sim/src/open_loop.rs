@@ -13,7 +13,8 @@ use super::map_query::MapQuery;
 use super::metrics::AgentBox;
 use super::metrics::open_loop::{OlsConfig, OlsScores, open_loop_expert, open_loop_scores};
 use super::sim::{
-    PlannerInput, ScenarioSpec, SimConfig, expert_state, frame_agents, window_frames,
+    PlannerInput, ScenarioSpec, SimConfig, expert_state, frame_agents, route_roadblocks,
+    window_frames,
 };
 use super::trajectory::Trajectory;
 use super::vehicle::VehicleState;
@@ -60,10 +61,7 @@ pub fn open_loop(
         .iter()
         .map(|&f| expert_state(log, f, (log.frames[f].timestamp_us - t0) as f64 * 1e-6))
         .collect();
-    let route: &[i64] = log
-        .scenes
-        .get(log.frames[frames[0]].scene as usize)
-        .map_or(&[], |s| s.roadblock_ids.as_slice());
+    let route = route_roadblocks(log, spec);
     let mut plans = Vec::with_capacity(sampled.len());
     for &i in &sampled {
         let agents: Vec<AgentBox> = frame_agents(log, frames[i]);

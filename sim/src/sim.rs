@@ -107,7 +107,7 @@ pub struct PlannerInput<'a> {
     pub log: &'a LogData,
     /// Frame index of this iteration in `log.frames`.
     pub frame: usize,
-    /// Route roadblock ids of the scenario's initial scene.
+    /// Route roadblock ids of the scene of the scenario's tagged frame ([`route_roadblocks`]).
     pub route_roadblocks: &'a [i64],
     /// Ego vehicle.
     pub params: VehicleParams,
@@ -157,6 +157,17 @@ pub fn window_frames(
     let first = log.frames.partition_point(|f| f.timestamp_us < lo);
     let end = log.frames.partition_point(|f| f.timestamp_us <= hi);
     Ok((first..end).step_by(cfg.subsample.max(1)).collect())
+}
+
+/// The route roadblock ids the planner is initialised with: those of the scene of the
+/// scenario's *tagged* frame (the devkit's `get_route_roadblock_ids` joins the initial lidar_pc
+/// token, not the first iteration's, which with the −3 s extraction offset may lie in the
+/// previous scene); empty if the frame or its scene is missing.
+pub fn route_roadblocks<'a>(log: &'a LogData, spec: &ScenarioSpec) -> &'a [i64] {
+    log.frames
+        .get(spec.frame)
+        .and_then(|f| log.scenes.get(f.scene as usize))
+        .map_or(&[], |s| s.roadblock_ids.as_slice())
 }
 
 /// Expert state of a log frame at scenario time `t`.
@@ -247,10 +258,7 @@ pub fn simulate(
         Some(r) => vec![r.observation(log, frames[0])],
     };
     let idm_build = reactive.as_ref().map(|r| r.build);
-    let route: &[i64] = log
-        .scenes
-        .get(log.frames[frames[0]].scene as usize)
-        .map_or(&[], |s| s.roadblock_ids.as_slice());
+    let route = route_roadblocks(log, spec);
     let replan_every = match cfg.rate {
         PlannerRate::TenHz => 1,
         PlannerRate::OneHz => 10,
@@ -355,4 +363,41 @@ where
             simulate(j.log, j.map, j.spec, &mut p, cfg)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use carp_ingest::Token;
+    use carp_ingest::log::{Frame, Scene};
+
+    #[test]
+    fn route_is_the_tagged_frames_scene_not_the_first_iterations() {
+        // Frames 0..50 at 10 Hz: 0..20 in scene 0 (route 1 2), 20.. in scene 1 (route 3 4 5).
+        let scene = |n: u8, ids: &[i64]| Scene {
+            token: Token(vec![n]),
+            name: format!("s{n}"),
+            goal: None,
+            roadblock_ids: ids.to_vec(),
+        };
+        let log = LogData {
+            scenes: vec![scene(0, &[1, 2]), scene(1, &[3, 4, 5])],
+            frames: (0..50u8)
+                .map(|i| Frame {
+                    token: Token(vec![i]),
+                    timestamp_us: i64::from(i) * 100_000,
+                    scene: u32::from(i >= 20),
+                    ego: Default::default(),
+                })
+                .collect(),
+            ..Default::default()
+        };
+        // Tagged at 2.5 s, in scene 1; the window starts 3 s earlier (at the log's start), in
+        // scene 0. The devkit's route is the tagged frame's scene's.
+        let spec = ScenarioSpec::at_frame(&log, 25, "changing_lane");
+        let frames = window_frames(&log, spec.frame, &SimConfig::default()).unwrap();
+        assert_eq!(log.frames[frames[0]].scene, 0);
+        assert_eq!(route_roadblocks(&log, &spec), &[3, 4, 5]);
+        assert!(route_roadblocks(&log, &ScenarioSpec::at_frame(&log, 99, "x")).is_empty());
+    }
 }

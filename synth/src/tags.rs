@@ -1,5 +1,6 @@
 //! Scenario tags fired by simple rules on the ego's situation at each lidar_pc (the real
-//! miners are not public; these rules only use types from the devkit list, §1.8).
+//! miners are not public; these rules only use types from the devkit list, §1.8), and the
+//! miner model that decides which of the fired tags a frame's `scenario_tag` rows hold.
 
 use carp_ingest::log::Category;
 
@@ -63,8 +64,13 @@ pub struct Facts {
     pub elem_fid: i64,
 }
 
-/// Tags of one frame; `prev` is the previous frame's facts (for "starting_*" events).
-pub fn tags_for(f: &Facts, prev: Option<&Facts>) -> Vec<&'static str> {
+/// How long after entering a junction connector the `starting_*` turn tags keep firing, s
+/// (longer than the 0.5 s sample spacing, so a turn's start can be a sample).
+pub const START_HOLD_S: f64 = 2.0;
+
+/// Tags of one frame; `since_entry_s` is the time since the ego entered its current junction
+/// connector (for the "starting_*" events).
+pub fn tags_for(f: &Facts, since_entry_s: Option<f64>) -> Vec<&'static str> {
     let mut t = vec![];
     let stopped = f.v < 0.2;
     let lead_close = |r: f64| f.lead.is_some_and(|l| l.gap < r);
@@ -118,7 +124,7 @@ pub fn tags_for(f: &Facts, prev: Option<&Facts>) -> Vec<&'static str> {
             t.push("on_traffic_light_intersection");
             t.push("traversing_traffic_light_intersection");
         }
-        let entered = prev.is_some_and(|p| p.junction_turn.is_none());
+        let entered = since_entry_s.is_some_and(|s| s < START_HOLD_S);
         if entered {
             match turn {
                 Turn::Left => t.push("starting_left_turn"),
@@ -221,6 +227,63 @@ pub fn tags_for(f: &Facts, prev: Option<&Facts>) -> Vec<&'static str> {
     t
 }
 
+/// Tags that name what the ego is doing or waiting for (a manoeuvre or an event), as opposed
+/// to the context it does it in (speed band, nearby objects, the kind of road).
+const MANOEUVRES: &[&str] = &[
+    "accelerating_at_traffic_light",
+    "accelerating_at_traffic_light_with_lead",
+    "accelerating_at_traffic_light_without_lead",
+    "behind_bike",
+    "behind_long_vehicle",
+    "changing_lane",
+    "changing_lane_to_left",
+    "changing_lane_to_right",
+    "changing_lane_with_lead",
+    "high_lateral_acceleration",
+    "starting_high_speed_turn",
+    "starting_left_turn",
+    "starting_low_speed_turn",
+    "starting_protected_cross_turn",
+    "starting_protected_noncross_turn",
+    "starting_right_turn",
+    "starting_straight_traffic_light_intersection_traversal",
+    "stopping_at_traffic_light_with_lead",
+    "stopping_at_traffic_light_without_lead",
+    "stopping_with_lead",
+    "waiting_for_pedestrian_to_cross",
+];
+
+/// Frames per miner slot: the primary tag rotates once per slot (0.5 s at 20 Hz, the default
+/// sample spacing, so successive samples of one situation take turns among its tags).
+pub const SLOT_FRAMES: usize = 10;
+
+/// The tags a frame's `scenario_tag` rows hold, from the tags that `fired` there (the miner
+/// model). The devkit gives a lidar_pc the alphabetically last of its tags as its scenario
+/// type, so writing every fired tag would make `traversing_*`, `stationary_in_traffic` and
+/// `near_*` shadow every turn, lane change and speed band. Instead the frame gets a primary
+/// tag, rotating per [`SLOT_FRAMES`] over the fired manoeuvres (over the fired context tags
+/// when no manoeuvre fired), plus every fired tag that sorts before it, so the frame keeps
+/// several tags and the devkit's rule recovers the primary. `slot` is `frame / SLOT_FRAMES`.
+pub fn written_tags(fired: &[&'static str], slot: usize) -> Vec<&'static str> {
+    let mut all: Vec<&'static str> = fired.to_vec();
+    all.sort_unstable();
+    all.dedup();
+    let manoeuvres: Vec<&'static str> = all
+        .iter()
+        .copied()
+        .filter(|t| MANOEUVRES.contains(t))
+        .collect();
+    let tier = if manoeuvres.is_empty() {
+        &all
+    } else {
+        &manoeuvres
+    };
+    let Some(&primary) = tier.get(slot % tier.len().max(1)) else {
+        return all;
+    };
+    all.into_iter().filter(|&t| t <= primary).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -266,18 +329,81 @@ mod tests {
 
     #[test]
     fn left_turn_fires_once_on_entry() {
-        let prev = base();
         let f = Facts {
             junction_turn: Some(Turn::Left),
             signalised: true,
             far_turn: true,
             ..base()
         };
-        let t = tags_for(&f, Some(&prev));
+        let t = tags_for(&f, Some(0.0));
         assert!(t.contains(&"starting_left_turn"));
         assert!(t.contains(&"starting_protected_cross_turn"));
-        let again = tags_for(&f, Some(&f));
+        let held = tags_for(&f, Some(START_HOLD_S - 0.05));
+        assert!(held.contains(&"starting_left_turn"));
+        let again = tags_for(&f, Some(START_HOLD_S));
         assert!(!again.contains(&"starting_left_turn"));
         assert!(again.contains(&"on_intersection"));
+    }
+
+    /// The devkit's type of a frame: the alphabetically last of its tags.
+    fn devkit_type(tags: &[&'static str]) -> &'static str {
+        tags.iter().copied().max().unwrap()
+    }
+
+    #[test]
+    fn a_turn_start_is_the_frames_type_despite_traversing_intersection() {
+        let f = Facts {
+            junction_turn: Some(Turn::Left),
+            signalised: true,
+            far_turn: true,
+            v: 4.0,
+            ..base()
+        };
+        let fired = tags_for(&f, Some(0.5));
+        // written unmined, "traversing_traffic_light_intersection" would always win
+        assert_eq!(devkit_type(&fired), "traversing_traffic_light_intersection");
+        // mined: the three fired manoeuvres take turns, one per slot
+        let types: Vec<&str> = (0..3)
+            .map(|slot| devkit_type(&written_tags(&fired, slot)))
+            .collect();
+        assert_eq!(
+            types,
+            [
+                "starting_left_turn",
+                "starting_low_speed_turn",
+                "starting_protected_cross_turn"
+            ]
+        );
+        assert_eq!(devkit_type(&written_tags(&fired, 3)), "starting_left_turn");
+        // the frame keeps the fired tags that sort before its primary
+        let w = written_tags(&fired, 1);
+        assert!(w.contains(&"on_intersection") && w.contains(&"starting_left_turn"));
+        assert!(!w.contains(&"traversing_intersection"));
+    }
+
+    #[test]
+    fn context_tags_rotate_when_no_manoeuvre_fired() {
+        // fast, lane following, a fast neighbour: three context tags, no manoeuvre
+        let f = Facts {
+            v: 15.0,
+            near_fast: 1,
+            ..base()
+        };
+        let fired = tags_for(&f, None);
+        let mut sorted = fired.clone();
+        sorted.sort_unstable();
+        assert_eq!(
+            sorted,
+            [
+                "following_lane_without_lead",
+                "high_magnitude_speed",
+                "near_high_speed_vehicle"
+            ]
+        );
+        let types: Vec<&str> = (0..3)
+            .map(|slot| devkit_type(&written_tags(&fired, slot)))
+            .collect();
+        assert_eq!(types, sorted);
+        assert_eq!(written_tags(&fired, 0), ["following_lane_without_lead"]);
     }
 }

@@ -105,7 +105,9 @@ pub fn run(a: EvalArgs) -> Result<()> {
 }
 
 /// Picks scenarios: per log, rows at least 15 s apart, preferring tagged types, round-robin over
-/// logs so every log contributes; at most `max`.
+/// logs so every log contributes; at most `max`. Each log's rows are taken in a spread order
+/// (its first, middle, quarters, ...), so a small `max` samples whole logs, not their first
+/// minute.
 pub fn pick_scenarios(rows: &[IndexRow], max: usize) -> Vec<IndexRow> {
     let mut by_log: BTreeMap<&str, Vec<&IndexRow>> = BTreeMap::new();
     for r in rows {
@@ -124,7 +126,13 @@ pub fn pick_scenarios(rows: &[IndexRow], max: usize) -> Vec<IndexRow> {
                     kept.push(r.clone());
                 }
             }
-            kept
+            let tagged = kept.iter().filter(|r| r.scenario_type != "unknown").count();
+            let untagged = kept.len() - tagged;
+            spread_order(tagged)
+                .into_iter()
+                .chain(spread_order(untagged).into_iter().map(|i| tagged + i))
+                .map(|i| kept[i].clone())
+                .collect::<Vec<_>>()
         })
         .collect();
     let mut out = vec![];
@@ -138,6 +146,18 @@ pub fn pick_scenarios(rows: &[IndexRow], max: usize) -> Vec<IndexRow> {
         k += 1;
     }
     out
+}
+
+/// `0..n` in bit-reversed order (0, n/2, n/4, 3n/4, ...): every prefix spreads over the range.
+fn spread_order(n: usize) -> Vec<usize> {
+    if n <= 1 {
+        return (0..n).collect();
+    }
+    let bits = n.next_power_of_two().trailing_zeros();
+    (0..n.next_power_of_two())
+        .map(|i| i.reverse_bits() >> (usize::BITS - bits))
+        .filter(|&j| j < n)
+        .collect()
 }
 
 /// Logs, maps and scenario specs of a closed-loop evaluation, each log and map read once.
@@ -649,4 +669,51 @@ pub fn write_arrow(results: &[ScenarioResult], path: &Path) -> Result<()> {
     }
     carp_cache::shard::write_atomic(path, &buf)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(log: &str, t_s: i64, ty: &str) -> IndexRow {
+        IndexRow {
+            token: format!("{log}{t_s}"),
+            log_name: log.into(),
+            db_path: String::new(),
+            location: String::new(),
+            scenario_type: ty.into(),
+            timestamp_us: t_s * 1_000_000,
+            scene_name: String::new(),
+            roadblock_ids: vec![],
+        }
+    }
+
+    #[test]
+    fn spread_order_is_a_permutation_whose_prefixes_spread() {
+        assert_eq!(spread_order(7), [0, 4, 2, 6, 1, 5, 3]);
+        assert_eq!(spread_order(1), [0]);
+        assert!(spread_order(0).is_empty());
+        let mut all = spread_order(13);
+        all.sort_unstable();
+        assert_eq!(all, (0..13).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn picks_spread_over_each_log_round_robin() {
+        // log a: a row every second for 2 min (15 s apart: 0, 15, .., 105 s); log b: 3 rows
+        let mut rows: Vec<IndexRow> = (0..120).map(|t| row("a", t, "stationary")).collect();
+        rows.extend([0, 20, 40].map(|t| row("b", t, "stationary")));
+        let t = |v: Vec<IndexRow>| -> Vec<(String, i64)> {
+            v.into_iter()
+                .map(|r| (r.log_name, r.timestamp_us / 1_000_000))
+                .collect()
+        };
+        let three = t(pick_scenarios(&rows, 3));
+        assert_eq!(three, [("a".into(), 0), ("b".into(), 0), ("a".into(), 60)]);
+        // all of them when max is large: 8 of log a, 3 of log b
+        assert_eq!(pick_scenarios(&rows, 100).len(), 11);
+        // untagged rows come after every tagged one of their log
+        let mixed = vec![row("c", 0, "unknown"), row("c", 30, "stationary")];
+        assert_eq!(t(pick_scenarios(&mixed, 1)), [("c".into(), 30)]);
+    }
 }

@@ -12,7 +12,7 @@ use crate::SynthOptions;
 use crate::geom::{P, Polyline, dist, point_in_ring, wrap};
 use crate::names::{Location, LogClock};
 use crate::rng::Rng;
-use crate::tags::{Facts, LeadFact, tags_for};
+use crate::tags::{Facts, LeadFact, SLOT_FRAMES, tags_for, written_tags};
 use crate::world::{ElemKind, Light, Turn, World};
 use peds::Ped;
 use vehicle::{LaneChange, Occupancy, Vehicle, pose_on, travel};
@@ -395,9 +395,18 @@ pub fn simulate(w: &World, loc: &Location, opts: &SynthOptions, k: usize) -> Sim
         fa.lat_acc = poses[frame_pose[f]].ay;
     }
     let mut tags = vec![];
+    // the frame at which the ego entered its current junction connector (`usize::MAX`: it was
+    // already on it when the log began, so its entry is not in the log)
+    let mut entry: Option<usize> = None;
     for f in 0..n_frames {
-        let prev = if f > 0 { Some(&facts[f - 1]) } else { None };
-        for tag in tags_for(&facts[f], prev) {
+        entry = facts[f]
+            .junction_turn
+            .map(|_| entry.unwrap_or(if f == 0 { usize::MAX } else { f }));
+        let since_entry_s = entry
+            .filter(|&e| e != usize::MAX)
+            .map(|e| (lidar_us[f] - lidar_us[e]) as f64 * 1e-6);
+        let fired = tags_for(&facts[f], since_entry_s);
+        for tag in written_tags(&fired, f / SLOT_FRAMES) {
             tags.push((f, tag));
         }
     }
@@ -807,5 +816,41 @@ mod tests {
         let veh = vec![veh[0].clone(), far];
         let boxes: Vec<(P, f64)> = veh.iter().map(|v| v.box_pose(&w, 0.0)).collect();
         assert!(veh[0].lane_change_clear(0, target, &w, &veh, &boxes, 0.0));
+    }
+
+    #[test]
+    fn lane_change_gap_to_an_ego_counts_its_box_centre_once() {
+        // An ego (box centre 1.461 m ahead of its rear axle) standing in the target lane ahead
+        // of a car: the bumper gap is measured from the ego's box centre, which the boxes
+        // already hold; subtracting the offset again shrank every gap to an ego by 1.461 m.
+        let loc = location("us-nv-las-vegas-strip").unwrap();
+        let w = build(&plan(), loc.left_hand);
+        let (lane, target) = (0..w.elems.len())
+            .filter(|&e| matches!(w.elems[e].kind, ElemKind::Lane(_)))
+            .find_map(|e| {
+                let r = w.elems[e].right?;
+                (w.elems[e].line.len() > 60.0 && w.elems[r].line.len() > 60.0).then_some((e, r))
+            })
+            .unwrap();
+        let me = car_at(&w, lane, 20.0, 0.0);
+        let (p, _) = me.pose(&w, 0.0);
+        let s_me = w.elems[target].line.project(p);
+        // required gap at standstill: 6 m bumper to bumper (both 4.6 m long)
+        let ego_at = |gap: f64| {
+            let mut e = car_at(&w, target, 0.0, 0.0);
+            e.center_off = EGO_CENTER_OFF;
+            // box centre = s + center_off; its rear bumper = centre - 2.3; our front = s_me + 2.3
+            e.s = s_me + 2.3 + gap + 2.3 - EGO_CENTER_OFF;
+            e
+        };
+        for (gap, clear) in [(6.6, true), (5.4, false)] {
+            let veh = vec![me.clone(), ego_at(gap)];
+            let boxes: Vec<(P, f64)> = veh.iter().map(|v| v.box_pose(&w, 0.0)).collect();
+            assert_eq!(
+                veh[0].lane_change_clear(0, target, &w, &veh, &boxes, 0.0),
+                clear,
+                "gap {gap} m"
+            );
+        }
     }
 }

@@ -441,8 +441,7 @@ impl Vehicle {
             if !on_target || (along - s_me).abs() > 80.0 {
                 return true;
             }
-            // o's centre relative to the centre this vehicle will have
-            let along = along - o.center_off;
+            // `along` is already o's box centre; compare it with the centre this vehicle will have
             let s_c = s_me + self.center_off;
             let (o_half, me_half) = (o.size[0] / 2.0, self.size[0] / 2.0);
             if along >= s_c {
