@@ -11,6 +11,9 @@ OUT="${1:-out/demo}"
 LOGS="${CARP_DEMO_LOGS:-4}"
 MINUTES="${CARP_DEMO_MINUTES:-3}"
 STEPS="${CARP_DEMO_STEPS:-150}"
+# Open loop rolls out all 60 modes of every sample (~1 s per sample on 2 cores): 4 batches of 32
+# samples of the validation log keep it to ~2 min per planner.
+OL_BATCHES="${CARP_DEMO_OL_BATCHES:-4}"
 
 if [ -z "${CARP:-}" ]; then   # CARP=path/to/carp runs an already built binary instead
   echo "== build (dev profile, dependencies optimised)"
@@ -48,16 +51,30 @@ sed -e "s/^  max_steps: .*/  max_steps: $STEPS/" -e "s|^training:|training:\n  i
 "$CARP" train --config "$OUT/rl.yaml" --cache "$OUT/cache" --out "$OUT/run-rl"
 
 echo "== 7. eval: open loop (trained planners, validation log) and closed loop (expert, CV, IDM, IL and RL; learned planners at 1 Hz; CLS-NR, and the devkit OLS on the same scenarios)"
-for r in il rl; do
-  "$CARP" eval open-loop --run "$OUT/run-$r" --cache "$OUT/cache"
-  "$CARP" eval open-loop --run "$OUT/run-$r" --cache "$OUT/cache" --json > "$OUT/open-loop-$r.json"
-done
-"$CARP" eval closed-loop --index "$OUT/cache/index.arrow" --maps "$OUT/synth/maps" \
-  --out "$OUT/eval" --max-scenarios 12 --run "$OUT/run-rl" --one-hz --ols
-"$CARP" eval closed-loop --index "$OUT/cache/index.arrow" --maps "$OUT/synth/maps" \
-  --out "$OUT/eval-il" --max-scenarios 12 --planners "" --run "$OUT/run-il" --one-hz --ols
+# The IL and RL evaluations run side by side (each keeps about one core busy), each into its
+# own log, printed when both are done.
+evaluate() { # $1 = il | rl
+  local r="$1" eval_dir planners
+  "$CARP" eval open-loop --run "$OUT/run-$r" --cache "$OUT/cache" --max-batches "$OL_BATCHES" \
+    --json-out "$OUT/open-loop-$r.json"
+  if [ "$r" = rl ]; then eval_dir="$OUT/eval" planners="expert,cv,idm"; else eval_dir="$OUT/eval-il" planners=""; fi
+  "$CARP" eval closed-loop --index "$OUT/cache/index.arrow" --maps "$OUT/synth/maps" \
+    --out "$eval_dir" --max-scenarios 12 --planners "$planners" --run "$OUT/run-$r" --one-hz --ols
+}
+evaluate rl > "$OUT/eval-rl.log" 2>&1 &
+RL_PID=$!
+evaluate il > "$OUT/eval-il.log" 2>&1 &
+IL_PID=$!
+STATUS=0
+wait "$RL_PID" || STATUS=$?
+wait "$IL_PID" || STATUS=$?
+cat "$OUT/eval-il.log" "$OUT/eval-rl.log"
+if [ "$STATUS" != 0 ]; then
+  echo "demo: an evaluation failed (exit $STATUS); its log is above" >&2
+  exit "$STATUS"
+fi
 
-echo "== results (closed loop and OLS: 12 scenarios of the demo's logs; ADE: the validation log)"
+echo "== results (closed loop and OLS: 12 scenarios of the demo's logs; ADE: $((OL_BATCHES * 32)) samples of the validation log)"
 python3 - "$OUT" <<'PY' | tee "$OUT/results.md"
 import json, sys
 out = sys.argv[1]

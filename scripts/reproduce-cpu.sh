@@ -139,6 +139,15 @@ print(
 PY
   done
   echo
+  echo "Paired CLS-NR differences over the same scenarios (bootstrap 95 % interval; 0 inside = not significant):"
+  echo
+  for pair in "cl-il/model.csv cl-rl/model.csv RL-IL" "cl-base/idm.csv cl-rl/model.csv RL-IDM" \
+    "cl-base/cv.csv cl-il/model.csv IL-CV"; do
+    set -- $pair
+    echo "    $3:"
+    python3 scripts/paired-cls.py "$OUT/$1" "$OUT/$2" | sed 's/^/      /'
+  done
+  echo
   echo "Stage times (s since start):"
   echo
   sed 's/^/    /' "$OUT/times.txt"

@@ -45,6 +45,9 @@ pub struct OpenLoopArgs {
     /// Print as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Also write the JSON report to this file (beside the printed text), so one run gives both.
+    #[arg(long)]
+    pub json_out: Option<PathBuf>,
     /// Evaluate on the training split instead (to tell overfitting from a train/eval mismatch).
     #[arg(long)]
     pub train_split: bool,
@@ -89,6 +92,9 @@ pub struct OpenLoopReport {
     /// Share of samples whose expert future has an at-fault collision (the devkit's classes,
     /// [`rule_selector::Contact`]) with a predicted agent: what the selector's gate rejects.
     pub expert_collision_predicted_at_fault: f64,
+    /// The same two shares with constant-velocity agents in place of the transition model's
+    /// predictions (any overlap, at fault): the baseline the transition model should beat.
+    pub expert_collision_cv: [f64; 2],
     /// Share of samples whose expert footprint leaves the drivable raster at some step (the
     /// selector's drivable gate applied to the ground truth).
     pub expert_offroad: f64,
@@ -162,6 +168,12 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
     }
     let mut r = acc.report();
     r.val_loss = losses.iter().sum::<f64>() / losses.len().max(1) as f64;
+    if let Some(path) = &a.json_out {
+        let tmp = path.with_extension("json.tmp");
+        std::fs::write(&tmp, serde_json::to_string_pretty(&r)?)
+            .with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
     } else {
@@ -209,6 +221,10 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
             r.expert_collision_predicted_at_fault,
             r.expert_collision_logged,
             r.expert_offroad
+        );
+        println!(
+            "  expert future colliding with constant-velocity agents (baseline) {:.3} (at fault {:.3})",
+            r.expert_collision_cv[0], r.expert_collision_cv[1]
         );
         println!(
             "  expert future entering a red connector {:.3}; emergency stops {:.3}",
@@ -292,6 +308,8 @@ struct Acc {
     expert_pred: usize,
     expert_logged: usize,
     expert_fault: usize,
+    /// Samples whose expert future overlaps constant-velocity agents (any, at fault).
+    expert_cv: [usize; 2],
     expert_off: usize,
     expert_red: usize,
     stops: usize,
@@ -497,6 +515,9 @@ impl Acc {
             self.expert_pred += ec.predicted as usize;
             self.expert_logged += ec.logged as usize;
             self.expert_fault += ec.predicted_at_fault as usize;
+            let ecv = expert_collisions(batch, b, d, &cv_agents, (el, ew), dt, drivable);
+            self.expert_cv[0] += ecv.predicted as usize;
+            self.expert_cv[1] += ecv.predicted_at_fault as usize;
             self.expert_off += ec.offroad as usize;
             self.expert_red += ec.runs_red as usize;
             self.coll.push(coll as f64 / k as f64);
@@ -529,6 +550,7 @@ impl Acc {
             offroad_rate: stats(&self.off),
             expert_collision_predicted: self.expert_pred as f64 / n,
             expert_collision_predicted_at_fault: self.expert_fault as f64 / n,
+            expert_collision_cv: [self.expert_cv[0] as f64 / n, self.expert_cv[1] as f64 / n],
             expert_offroad: self.expert_off as f64 / n,
             expert_runs_red: self.expert_red as f64 / n,
             emergency_stops: self.stops as f64 / n,
