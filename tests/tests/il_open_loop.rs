@@ -2,11 +2,12 @@
 //! stage 1 (transition model) -> stage 2 (IL) -> plan, and the trained planner's open-loop
 //! diagnostics against their baselines on its own training log: the transition model's agent
 //! ADE below constant-velocity agents and the generator's positive-mode ADE below constant
-//! velocity from the present ego state (run in CI), and the planner's selected trajectory below
-//! constant velocity (ignored until the selector learns more than the majority mode). Each
-//! figure is computed here from the logged futures.
+//! velocity from the present ego state, and the planner's selected trajectory (mode selector +
+//! rule-augmented selection) below constant velocity. Each figure is computed here from the
+//! logged futures; one training serves both tests.
 
 use std::path::Path;
+use std::sync::OnceLock;
 
 use carp_cache::batch::D_A;
 use carp_cache::{Batch, BuildOptions, Dims, Loader, LoaderOptions, build_cache};
@@ -71,6 +72,9 @@ fn cache(out: &Path, cfg: &FeatureConfig) -> (Vec<Batch>, DrivableRaster) {
     (batches, pack.raster)
 }
 
+/// IL steps (each a batch of 16 of the log's 160 samples).
+const IL_STEPS: u64 = 1000;
+
 fn config(stage: Stage, features: &FeatureConfig) -> TrainConfig {
     let mut c = TrainConfig {
         features: features.clone(),
@@ -102,8 +106,14 @@ struct Figures {
     cv_agents: f64,
 }
 
-/// synth -> cache -> transition (100 steps) -> IL (200 steps) -> plan every sample.
-fn trained_figures() -> Figures {
+/// The figures of one training, shared by the tests of this file (they run in one process).
+fn trained_figures() -> &'static Figures {
+    static FIGURES: OnceLock<Figures> = OnceLock::new();
+    FIGURES.get_or_init(train_and_measure)
+}
+
+/// synth -> cache -> transition (100 steps) -> IL (IL_STEPS) -> plan every sample.
+fn train_and_measure() -> Figures {
     let tmp = tempfile::tempdir().unwrap();
     let features = FeatureConfig::default();
     let (batches, raster) = cache(tmp.path(), &features);
@@ -136,7 +146,7 @@ fn trained_figures() -> Figures {
     tc.training.max_steps = 100;
     let t = run(&tc, &tmp.path().join("transition"));
     let mut ic = config(Stage::Il, &features);
-    ic.training.max_steps = 200;
+    ic.training.max_steps = IL_STEPS;
     ic.training.init_from = Some(t.checkpoint.clone().unwrap().display().to_string());
     let r = run(&ic, &tmp.path().join("il"));
     let dev = select(DeviceChoice::Cpu).unwrap();
@@ -250,15 +260,11 @@ fn transition_model_and_il_generator_beat_constant_velocity_on_their_training_lo
 }
 
 /// The planner's own output (mode selector + rule-augmented selection) against constant
-/// velocity. Not met yet at this budget: the selector only learns the most frequent mode (top-1
-/// 0.294 against the majority baseline 0.281), so neither its choice (top mode 10.80 m) nor the
-/// rule-augmented one (8.41 m, with the red-light gate) is below constant velocity (5.90 m),
-/// while the positive mode's rollout is (3.16 m); measured 2026-12-15. At the CPU recipe's
-/// budget (24 logs, 1350 IL steps) the selector learns (top-1 0.747 vs 0.675) and the top mode
-/// beats constant velocity on held-out logs (1.58 vs 3.29 m). Run with
-/// `cargo test --workspace --test il_open_loop -- --ignored`.
+/// velocity. At 200 IL steps the selector only learned the most frequent mode (top-1 0.694 =
+/// the majority baseline) and the planner lost (3.31 m against 2.73 m); at 600 steps it won by
+/// 3 % (2.64 m); at 1000 steps (IL_STEPS) it picks 2.43 m, top mode 1.46 m, selector top-1 0.825
+/// (measured 2026-12-20, 2-core CPU).
 #[test]
-#[ignore = "IL planner (selector + rules) not yet below constant velocity at this budget"]
 fn il_planner_beats_constant_velocity_on_its_training_log() {
     let f = trained_figures();
     assert!(
