@@ -78,6 +78,10 @@ pub struct ClosedLoopArgs {
     /// set (ego replays the log; ADE / FDE / AHE / FHE / miss rate at 3, 5, 8 s): `ols.md`.
     #[arg(long)]
     pub ols: bool,
+    /// Only the open-loop score (`--ols` without the closed-loop simulation): `ols.md` alone,
+    /// for learned planners whose closed loop was already run (it costs as much again).
+    #[arg(long, conflicts_with = "reactive")]
+    pub ols_only: bool,
     /// Also run every planner with reactive agents, the devkit's IDM agents (CLS-R, same
     /// metrics and weights): `summary_reactive.md` and `<planner>-reactive.csv/.arrow`.
     #[arg(long)]
@@ -431,9 +435,11 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
     if model.is_some() && !names.contains(&"model") {
         names.push("model");
     }
-    let table = score_table(&sc, &names, &cfg, model.as_ref(), &a, "", "CLS-NR")?;
-    std::fs::write(a.out.join("summary.md"), &table)?;
-    print!("{table}");
+    if !a.ols_only {
+        let table = score_table(&sc, &names, &cfg, model.as_ref(), &a, "", "CLS-NR")?;
+        std::fs::write(a.out.join("summary.md"), &table)?;
+        print!("{table}");
+    }
     if a.reactive {
         let cfg_r = SimConfig {
             reactive: Some(carp_sim::idm_agents::IdmAgentsConfig::default()),
@@ -452,7 +458,7 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
         println!("reactive agents (the devkit's IDM agents, CLS-R):");
         print!("{t}");
     }
-    if a.ols {
+    if a.ols || a.ols_only {
         let mut t = String::from(
             "| planner | scenarios | OLS | ADE@8 [m] | FDE@8 [m] | AHE@8 [rad] | FHE@8 [rad] | miss@8 | S-ADE | S-FDE | S-AHE | S-FHE | S-miss |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
@@ -467,7 +473,11 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
         println!("open loop (devkit OLS metric set):");
         print!("{t}");
     }
-    println!("  per-scenario CSV and summary.md in {}", a.out.display());
+    if a.ols_only {
+        println!("  ols.md in {}", a.out.display());
+    } else {
+        println!("  per-scenario CSV and summary.md in {}", a.out.display());
+    }
     Ok(())
 }
 

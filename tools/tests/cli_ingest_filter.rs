@@ -269,4 +269,31 @@ fn closed_loop_takes_a_devkit_filter_and_says_when_it_found_fewer() {
     assert!(expert_ols > 0.99, "{ols}");
     let cv_ols: f64 = cv[3].parse().unwrap();
     assert!((0.0..=1.0).contains(&cv_ols), "{ols}");
+    // `--ols-only`: the same open-loop table without simulating closed loop (no summary.md,
+    // no per-planner CSV).
+    let only_dir = dir.path().join("eval-ols-only");
+    ok(&[
+        "eval",
+        "closed-loop",
+        "--index",
+        s(&cache.join("index.arrow")),
+        "--maps",
+        s(&synth.join("maps")),
+        "--out",
+        s(&only_dir),
+        "--planners",
+        "cv,expert",
+        "--filter",
+        s(&filter),
+        "--max-scenarios",
+        "5",
+        "--ols-only",
+    ]);
+    let only = std::fs::read_to_string(only_dir.join("ols.md")).unwrap();
+    assert_eq!(
+        only, ols,
+        "--ols-only scored open loop differently from --ols"
+    );
+    assert!(!only_dir.join("summary.md").exists());
+    assert!(!only_dir.join("cv.csv").exists());
 }
