@@ -1,13 +1,14 @@
 #!/usr/bin/env python3
 """Paired comparison of two planners' closed-loop scores on the same scenarios.
 
-Usage: scripts/paired-cls.py A.csv[,A2.csv...] B.csv[,B2.csv...] [--resamples 10000] [--seed 0]
+Usage: scripts/paired-cls.py A.csv[,A2.csv...] B.csv[,B2.csv...] [--column cls] [--resamples 10000] [--seed 0]
 
 Each argument is one or more `carp eval closed-loop` per-scenario CSVs (comma-separated, e.g.
 two held-out sets); scenarios are matched by (log_name, token). Prints the mean CLS of each, the
 mean paired difference B - A, how many scenarios B scores better / worse / equal, and a
 percentile bootstrap 95 % interval of the mean difference (scenarios resampled with
-replacement). The interval excluding 0 is what "B beats A" means here. Standard library only.
+replacement). The interval excluding 0 is what "B beats A" means here. `--column ols` compares
+the open-loop CSVs (`ols-<planner>.csv` of `--ols` / `--ols-only`) instead. Standard library only.
 """
 import argparse
 import csv
@@ -15,8 +16,8 @@ import random
 import sys
 
 
-def load(paths):
-    """(log_name, token) -> cls for every row of the comma-separated CSV paths."""
+def load(paths, column):
+    """(log_name, token) -> `column` for every row of the comma-separated CSV paths."""
     scores = {}
     for path in paths.split(","):
         with open(path, newline="") as f:
@@ -24,7 +25,9 @@ def load(paths):
                 key = (row["log_name"], row["token"])
                 if key in scores:
                     sys.exit(f"paired-cls: {path}: scenario {key} appears twice")
-                scores[key] = float(row["cls"])
+                if column not in row:
+                    sys.exit(f"paired-cls: {path}: no column {column!r}")
+                scores[key] = float(row[column])
     return scores
 
 
@@ -40,10 +43,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("a")
     ap.add_argument("b")
+    ap.add_argument("--column", default="cls", help="score column (cls, or ols)")
     ap.add_argument("--resamples", type=int, default=10000)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    a, b = load(args.a), load(args.b)
+    a, b = load(args.a, args.column), load(args.b, args.column)
     keys = sorted(set(a) & set(b))
     if not keys:
         sys.exit("paired-cls: the two sides share no scenario")

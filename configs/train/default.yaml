@@ -64,3 +64,6 @@ ablation:
   # the paper names safety, progress and comfort only. Off = the (5 progress + 2 comfort)/7 score.
   rule_ttc: true
   rule_speed_limit: true
+  # Closed loop: the selected plan re-timed along its path so its speed rises from the ego's
+  # at <= 2 m/s^2 (the devkit's comfort bound is 2.40); 0 = the model's plan as it is.
+  plan_max_accel: 2.0

@@ -14,6 +14,7 @@ pub mod open_loop;
 pub mod path;
 pub mod planners;
 pub mod report;
+pub mod retime;
 pub mod sim;
 pub mod trajectory;
 pub mod vehicle;

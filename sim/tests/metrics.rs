@@ -7,7 +7,7 @@ use carp_sim::geometry::OrientedBox;
 use carp_sim::map_query::MapQuery;
 use carp_sim::metrics::aggregate::{MetricScores, summarize};
 use carp_sim::metrics::collisions::{CollisionType, no_at_fault_collisions};
-use carp_sim::metrics::comfort::{comfort_signals, savgol, signals_comfortable};
+use carp_sim::metrics::comfort::{comfort_signals, failing_signals, savgol, signals_comfortable};
 use carp_sim::metrics::drivable_area::drivable_area_compliance;
 use carp_sim::metrics::driving_direction::driving_direction_compliance;
 use carp_sim::metrics::progress::{progress_metrics, progress_ratio};
@@ -238,6 +238,36 @@ fn comfort_bounds_just_inside_and_outside() {
     // Jerk magnitude: lateral ramp (|a| = lateral), lon jerk stays 0.
     assert!(comfortable(&z6, &ramp(8.36, 6), &z6));
     assert!(!comfortable(&z6, &ramp(8.38, 6), &z6));
+}
+
+#[test]
+fn failing_signals_name_the_bound_that_is_crossed() {
+    let fails = |lon: &[f64], lat: &[f64], heading: &[f64]| {
+        let mag: Vec<f64> = lon.iter().zip(lat).map(|(a, b)| a.hypot(*b)).collect();
+        failing_signals(&comfort_signals(lon, lat, &mag, heading, 0.1))
+    };
+    let n = 40;
+    let zeros = vec![0.0; n];
+    let c = |v: f64| vec![v; n];
+    let ramp = |w: f64, m: usize| (0..m).map(|i| w * i as f64 * 0.1).collect::<Vec<_>>();
+    assert!(fails(&c(2.39), &zeros, &zeros).is_empty());
+    assert_eq!(fails(&c(2.41), &zeros, &zeros), ["lon_accel"]);
+    assert_eq!(fails(&c(-4.06), &zeros, &zeros), ["lon_accel"]);
+    assert_eq!(fails(&zeros, &c(4.90), &zeros), ["lat_accel"]);
+    assert_eq!(fails(&zeros, &zeros, &ramp(0.96, n)), ["yaw_rate"]);
+    let z6 = vec![0.0; 6];
+    assert_eq!(fails(&ramp(4.14, 6), &z6, &z6), ["lon_jerk"]);
+    assert_eq!(fails(&z6, &ramp(8.38, 6), &z6), ["jerk"]);
+    let parab: Vec<f64> = (0..9)
+        .map(|i| 0.5 * 1.94 * ((i as f64 - 4.0) * 0.1).powi(2))
+        .collect();
+    let z9 = vec![0.0; 9];
+    assert_eq!(fails(&z9, &z9, &parab), ["yaw_accel"]);
+    // Two at once, in the devkit's order.
+    assert_eq!(
+        fails(&c(2.41), &zeros, &ramp(0.96, n)),
+        ["lon_accel", "yaw_rate"]
+    );
 }
 
 #[test]

@@ -9,7 +9,7 @@ use carp_sim::map_query::MapQuery;
 use carp_sim::metrics::open_loop::OlsConfig;
 use carp_sim::open_loop::{OpenLoopResult, open_loop};
 use carp_sim::planners::{IdmConfig, IdmPlanner, constant_velocity, log_replay};
-use carp_sim::report::{summary, write_csv};
+use carp_sim::report::{summary, write_csv, write_ols_csv};
 use carp_sim::{PlannerRate, ScenarioResult, ScenarioSpec, SimConfig, SimJob, simulate_many};
 use clap::{Args, Subcommand};
 use std::collections::BTreeMap;
@@ -75,13 +75,18 @@ pub struct ClosedLoopArgs {
     #[arg(long)]
     pub cache: Option<PathBuf>,
     /// Also score every planner open loop on the same scenarios with the devkit's OLS metric
-    /// set (ego replays the log; ADE / FDE / AHE / FHE / miss rate at 3, 5, 8 s): `ols.md`.
+    /// set (ego replays the log; ADE / FDE / AHE / FHE / miss rate at 3, 5, 8 s): `ols.md` and
+    /// one `ols-<planner>.csv` per planner (per-scenario scores).
     #[arg(long)]
     pub ols: bool,
-    /// Only the open-loop score (`--ols` without the closed-loop simulation): `ols.md` alone,
+    /// Only the open-loop score (`--ols` without the closed-loop simulation): `ols.md` and its CSVs,
     /// for learned planners whose closed loop was already run (it costs as much again).
     #[arg(long, conflicts_with = "reactive")]
     pub ols_only: bool,
+    /// Override the run's `ablation.plan_max_accel` (m/s²; 0: the model's plan as it is): the
+    /// learned planner's plan re-timed so its speed rises at most this fast.
+    #[arg(long)]
+    pub plan_max_accel: Option<f64>,
     /// Also run every planner with reactive agents, the devkit's IDM agents (CLS-R, same
     /// metrics and weights): `summary_reactive.md` and `<planner>-reactive.csv/.arrow`.
     #[arg(long)]
@@ -419,10 +424,13 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
     };
     let cfg = sim_config(a.one_hz);
     let model = match &a.run {
-        Some(run) => Some(crate::model_planner::ModelContext::load(
-            run,
-            &a.cache_for(run),
-        )?),
+        Some(run) => {
+            let mut ctx = crate::model_planner::ModelContext::load(run, &a.cache_for(run))?;
+            if let Some(x) = a.plan_max_accel {
+                ctx.cfg.ablation.plan_max_accel = x;
+            }
+            Some(ctx)
+        }
         None => None,
     };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
@@ -465,6 +473,10 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
         for name in &names {
             let (ok, failed) = sc.open_loop(name, &cfg, model.as_ref())?;
             t.push_str(&ols_row(name, &ok));
+            let csv = a.out.join(format!("ols-{name}.csv"));
+            let f = std::fs::File::create(&csv)
+                .with_context(|| format!("creating {}", csv.display()))?;
+            write_ols_csv(&ok, std::io::BufWriter::new(f))?;
             if failed > 0 {
                 eprintln!("  {name}: {failed} scenario(s) skipped open loop");
             }
@@ -474,7 +486,7 @@ fn closed_loop(a: ClosedLoopArgs) -> Result<()> {
         print!("{t}");
     }
     if a.ols_only {
-        println!("  ols.md in {}", a.out.display());
+        println!("  ols.md and ols-<planner>.csv in {}", a.out.display());
     } else {
         println!("  per-scenario CSV and summary.md in {}", a.out.display());
     }
@@ -522,8 +534,45 @@ fn score_table(
         if failed > 0 {
             eprintln!("  {name}: {failed} scenario(s) skipped");
         }
+        if let Some(line) = comfort_breakdown(&ok) {
+            println!("  {name}{suffix}: {line}");
+        }
     }
     Ok(table)
+}
+
+/// "comfort fails in k of n scenarios (signal: count, ...)": which of the devkit's comfort
+/// bounds the runs cross (a scenario can cross several); `None` when every run is comfortable.
+fn comfort_breakdown(ok: &[ScenarioResult]) -> Option<String> {
+    let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
+    let mut failed = 0;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for r in ok {
+        let f = carp_sim::metrics::comfort::failing_signals(&r.report.comfort);
+        failed += usize::from(!f.is_empty());
+        for name in f {
+            *counts.entry(name).or_default() += 1;
+            if name == "lon_accel" {
+                for &a in &r.report.comfort.lon_accel {
+                    (lo, hi) = (lo.min(a), hi.max(a));
+                }
+            }
+        }
+    }
+    (failed > 0).then(|| {
+        let detail: Vec<String> = counts
+            .iter()
+            .map(|(k, v)| match *k {
+                "lon_accel" => format!("{k} {v}, between {lo:.2} and {hi:.2} m/s^2"),
+                _ => format!("{k} {v}"),
+            })
+            .collect();
+        format!(
+            "comfort fails in {failed} of {} scenarios ({})",
+            ok.len(),
+            detail.join(", ")
+        )
+    })
 }
 
 /// One row of the OLS table: the mean over scenarios of the OLS score, the 8 s errors and the

@@ -135,6 +135,13 @@ fn try_plan(ctx: &ModelContext, input: &PlannerInput<'_>) -> Result<Trajectory> 
             [e.x + c * x - s * y, e.y + s * x + c * y, e.heading + h]
         })
         .collect();
+    let poses = carp_sim::retime::limit_acceleration(
+        [e.x, e.y, e.heading],
+        &poses,
+        e.v,
+        dt,
+        ctx.cfg.ablation.plan_max_accel,
+    );
     let start = TrajectoryPoint {
         t: input.time_s,
         x: e.x,

@@ -269,6 +269,43 @@ fn closed_loop_takes_a_devkit_filter_and_says_when_it_found_fewer() {
     assert!(expert_ols > 0.99, "{ols}");
     let cv_ols: f64 = cv[3].parse().unwrap();
     assert!((0.0..=1.0).contains(&cv_ols), "{ols}");
+    // Each planner's per-scenario OLS CSV: one row per scored scenario, its `ols` column
+    // averaging to the table's OLS, the miss score in {0, 1}, and the scores in [0, 1].
+    for (p, table) in [("cv", &cv), ("expert", &expert)] {
+        let text = std::fs::read_to_string(out_dir.join(format!("ols-{p}.csv"))).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        assert_eq!(
+            header,
+            carp_sim::report::OLS_CSV_HEADER
+                .split(',')
+                .collect::<Vec<_>>()
+        );
+        let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let rows: Vec<Vec<f64>> = lines
+            .map(|l| l.split(',').skip(3).map(|c| c.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), 2, "{p}: {text}");
+        let mean = rows.iter().map(|r| r[col("ols") - 3]).sum::<f64>() / rows.len() as f64;
+        let shown: f64 = table[3].parse().unwrap();
+        assert!(
+            (mean - shown).abs() < 5e-5,
+            "{p}: CSV mean {mean} vs ols.md {shown}"
+        );
+        for r in &rows {
+            let miss = r[col("miss_rate_score") - 3];
+            assert!(miss == 0.0 || miss == 1.0, "{p}: {text}");
+            for c in [
+                "average_l2_score",
+                "final_l2_score",
+                "average_heading_score",
+                "final_heading_score",
+                "ols",
+            ] {
+                assert!((0.0..=1.0).contains(&r[col(c) - 3]), "{p} {c}: {text}");
+            }
+        }
+    }
     // `--ols-only`: the same open-loop table without simulating closed loop (no summary.md,
     // no per-planner CSV).
     let only_dir = dir.path().join("eval-ols-only");
@@ -296,4 +333,8 @@ fn closed_loop_takes_a_devkit_filter_and_says_when_it_found_fewer() {
     );
     assert!(!only_dir.join("summary.md").exists());
     assert!(!only_dir.join("cv.csv").exists());
+    assert_eq!(
+        std::fs::read_to_string(only_dir.join("ols-cv.csv")).unwrap(),
+        std::fs::read_to_string(out_dir.join("ols-cv.csv")).unwrap()
+    );
 }

@@ -238,6 +238,10 @@ pub struct AblationConfig {
     pub rule_ttc: bool,
     /// Rule-augmented selector (inference only): score speed-limit compliance (PDM weight 4).
     pub rule_speed_limit: bool,
+    /// Closed loop (inference only): the selected plan is re-timed along its path so its speed
+    /// rises from the ego's by at most this many m/s² (the devkit's comfort bound is 2.40);
+    /// 0 passes the plan through as the model made it. Not in the paper.
+    pub plan_max_accel: f64,
 }
 
 impl Default for AblationConfig {
@@ -261,6 +265,7 @@ impl Default for AblationConfig {
             horizon: 8,
             rule_ttc: true,
             rule_speed_limit: true,
+            plan_max_accel: 2.0,
         }
     }
 }
@@ -372,6 +377,7 @@ impl TrainConfig {
             ("ppo.value_weight", p.value_weight),
             ("ppo.policy_weight", p.policy_weight),
             ("ppo.entropy_weight", p.entropy_weight),
+            ("ablation.plan_max_accel", a.plan_max_accel),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("`{k}` must be a non-negative number, got {v}"));
@@ -463,6 +469,11 @@ mod tests {
         let e = TrainConfig::from_yaml("training:\n  grad_clip_norm: -1.0\n", "c").unwrap_err();
         assert!(e.to_string().contains("training.grad_clip_norm"), "{e}");
         assert!(TrainConfig::from_yaml("training:\n  grad_clip_norm: 1.0\n", "c").is_ok());
+        let e = TrainConfig::from_yaml("ablation:\n  plan_max_accel: -2.0\n", "c").unwrap_err();
+        assert!(e.to_string().contains("ablation.plan_max_accel"), "{e}");
+        // A run folder's config.yaml written before the key existed still loads (default 2.0).
+        let old = TrainConfig::from_yaml("ablation:\n  rule_ttc: true\n", "c").unwrap();
+        assert_eq!(old.ablation.plan_max_accel, 2.0);
     }
 
     #[test]

@@ -177,6 +177,41 @@ pub fn signals_comfortable(s: &ComfortSignals) -> bool {
         && s.yaw_accel.iter().all(|a| a.abs() < MAX_YAW_ACCEL)
 }
 
+/// Names of the signals that leave their bound somewhere (empty iff [`signals_comfortable`]),
+/// in the devkit's order: which comfort check a planner fails, for diagnostics.
+pub fn failing_signals(s: &ComfortSignals) -> Vec<&'static str> {
+    let checks: [(&'static str, bool); 6] = [
+        (
+            "lon_accel",
+            s.lon_accel
+                .iter()
+                .all(|a| *a > LON_ACCEL.0 && *a < LON_ACCEL.1),
+        ),
+        (
+            "lat_accel",
+            s.lat_accel.iter().all(|a| a.abs() < MAX_LAT_ACCEL),
+        ),
+        ("jerk", s.jerk.iter().all(|a| a.abs() < MAX_JERK)),
+        (
+            "lon_jerk",
+            s.lon_jerk.iter().all(|a| a.abs() < MAX_LON_JERK),
+        ),
+        (
+            "yaw_rate",
+            s.yaw_rate.iter().all(|a| a.abs() < MAX_YAW_RATE),
+        ),
+        (
+            "yaw_accel",
+            s.yaw_accel.iter().all(|a| a.abs() < MAX_YAW_ACCEL),
+        ),
+    ];
+    checks
+        .into_iter()
+        .filter(|(_, ok)| !ok)
+        .map(|(n, _)| n)
+        .collect()
+}
+
 /// Runs the metric on the ego run; returns (signals, score). Devkit quirk: the longitudinal
 /// acceleration is `a + d·(ω² + α)` (its `center_acceleration_2d`), the lateral one the
 /// rear-axle lateral acceleration (0 for carp's bicycle states) and the jerk magnitude comes
