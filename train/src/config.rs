@@ -240,8 +240,17 @@ pub struct AblationConfig {
     pub rule_speed_limit: bool,
     /// Closed loop (inference only): the selected plan is re-timed along its path so its speed
     /// rises from the ego's by at most this many m/s² (the devkit's comfort bound is 2.40);
-    /// 0 passes the plan through as the model made it. Not in the paper.
+    /// 0 passes the plan through as the model made it. Not in the paper. Left out of the YAML
+    /// and the run hash at its default, so runs trained before the key existed still resume.
+    #[serde(skip_serializing_if = "is_default_plan_max_accel")]
     pub plan_max_accel: f64,
+}
+
+/// Default of [`AblationConfig::plan_max_accel`], m/s².
+pub const DEFAULT_PLAN_MAX_ACCEL: f64 = 2.0;
+
+fn is_default_plan_max_accel(v: &f64) -> bool {
+    *v == DEFAULT_PLAN_MAX_ACCEL
 }
 
 impl Default for AblationConfig {
@@ -265,7 +274,7 @@ impl Default for AblationConfig {
             horizon: 8,
             rule_ttc: true,
             rule_speed_limit: true,
-            plan_max_accel: 2.0,
+            plan_max_accel: DEFAULT_PLAN_MAX_ACCEL,
         }
     }
 }
@@ -404,12 +413,14 @@ impl TrainConfig {
     }
 
     /// Stable hash of what determines the numbers of a run (FNV-1a of the canonical JSON),
-    /// ignoring run-control keys (epochs, max_steps, checkpoint_every) so a run can be extended.
+    /// ignoring run-control keys (epochs, max_steps, checkpoint_every) so a run can be extended,
+    /// and the inference-only `plan_max_accel`, which training never reads.
     pub fn hash_hex(&self) -> String {
         let mut c = self.clone();
         c.training.epochs = 0;
         c.training.max_steps = 0;
         c.training.checkpoint_every = 0;
+        c.ablation.plan_max_accel = DEFAULT_PLAN_MAX_ACCEL;
         let json = serde_json::to_string(&c).unwrap_or_default();
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
         for b in json.bytes() {
@@ -474,6 +485,28 @@ mod tests {
         // A run folder's config.yaml written before the key existed still loads (default 2.0).
         let old = TrainConfig::from_yaml("ablation:\n  rule_ttc: true\n", "c").unwrap();
         assert_eq!(old.ablation.plan_max_accel, 2.0);
+    }
+
+    #[test]
+    fn the_inference_only_plan_bound_leaves_the_run_hash_alone() {
+        // Checkpoints store the hash; one written before `plan_max_accel` existed must still
+        // resume, so the key is absent from the hashed (and written) form at its default ...
+        let d = TrainConfig::default();
+        assert!(
+            !serde_json::to_string(&d)
+                .unwrap()
+                .contains("plan_max_accel")
+        );
+        assert!(!d.to_yaml().contains("plan_max_accel"));
+        // ... and changing it changes neither the hash nor a training key.
+        let mut c = d.clone();
+        c.ablation.plan_max_accel = 0.0;
+        assert_eq!(c.hash_hex(), d.hash_hex());
+        assert!(c.to_yaml().contains("plan_max_accel: 0"));
+        assert_eq!(TrainConfig::from_yaml(&c.to_yaml(), "c").unwrap(), c);
+        // A training key still does.
+        c.training.lr *= 2.0;
+        assert_ne!(c.hash_hex(), d.hash_hex());
     }
 
     #[test]
