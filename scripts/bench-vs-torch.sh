@@ -51,11 +51,11 @@ NICE="${NICE:-10}"
 for stage in il rl; do
   # One process per stage, so each peak RSS is the stage's own.
   echo "== carp bench --what train, $stage ($THREADS threads, nice $NICE, load $(cut -d' ' -f1-3 /proc/loadavg))"
-  CARP_BENCH_TRAIN_STAGE=$stage /usr/bin/time -f "%M %e" -o "$OUT/carp-$stage.time" \
+  CARP_BENCH_TRAIN_STAGE=$stage /usr/bin/time -f "%M %e %U %S" -o "$OUT/carp-$stage.time" \
     nice -n "$NICE" "$CARP" bench --what train --out "$OUT/empty" --json | tee -a "$OUT/carp.jsonl"
 done
 echo "== torch reference ($THREADS threads, nice $NICE, load $(cut -d' ' -f1-3 /proc/loadavg))"
-/usr/bin/time -f "%M %e" -o "$OUT/torch.time" nice -n "$NICE" "$TORCH_PYTHON" -W ignore bench/torch_reference.py \
+/usr/bin/time -f "%M %e %U %S" -o "$OUT/torch.time" nice -n "$NICE" "$TORCH_PYTHON" -W ignore bench/torch_reference.py \
   --threads "$THREADS" --steps "$STEPS" "${TORCH_MODEL[@]}" --json 2> >(grep -v -i numpy >&2) | tee "$OUT/torch.json"
 python3 - "$OUT" <<'PY'
 import json, sys
@@ -69,10 +69,13 @@ for line in open(f"{out}/carp.jsonl"):
 def pick(prefix):
     return next((v for k, v in carp.items() if k.startswith(prefix)), float("nan"))
 torch = json.loads(open(f"{out}/torch.json").read().strip().splitlines()[-1])
-runs = [open(f"{out}/carp-{s}.time").read().split()[-2:] for s in ("il", "rl")]
+# /usr/bin/time: peak RSS (KiB), wall, user and system seconds (its last line).
+runs = [open(f"{out}/carp-{s}.time").read().split()[-4:] for s in ("il", "rl")]
 crss = max(int(r[0]) for r in runs)
 cwall = sum(float(r[1]) for r in runs)
-trss, twall = open(f"{out}/torch.time").read().split()[-2:]
+ccpu = sum(float(r[2]) + float(r[3]) for r in runs)
+trss, twall, tuser, tsys = open(f"{out}/torch.time").read().split()[-4:]
+tcpu = float(tuser) + float(tsys)
 il, rl = pick("train IL (samples"), pick("train RL (samples")
 il_rss, rl_rss = (int(r[0]) / 2**20 for r in runs)
 params = pick("train parameters")
@@ -84,4 +87,6 @@ print(f"{'peak RSS (GiB)':24}{int(crss) / 2**20:18.2f}{int(trss) / 2**20:12.2f}{
 print(f"{'carp peak RSS IL / RL':24}{f'{il_rss:.2f} / {rl_rss:.2f}':>18}")
 print(f"{'parameters':24}{params:18,.0f}{torch['params_total']:12,}")
 print(f"{'wall (s)':24}{float(cwall):18.1f}{float(twall):12.1f}")
+# Cores kept busy on average over the whole process (start-up and warm-up included).
+print(f"{'cores busy (cpu / wall)':24}{ccpu / cwall:18.2f}{tcpu / float(twall):12.2f}")
 PY

@@ -87,6 +87,8 @@ pub struct OpenLoopReport {
     /// Share of samples whose expert (logged) future overlaps a predicted agent: how often the
     /// rule selector's safety check would reject the ground truth itself.
     pub expert_collision_predicted: f64,
+    /// Those samples by the kind of their first overlap (step, where the agent was, its category).
+    pub expert_overlap_breakdown: OverlapBreakdown,
     /// Share of samples whose expert future overlaps a logged agent future (should be ~0).
     pub expert_collision_logged: f64,
     /// Share of samples whose expert future has an at-fault collision (the devkit's classes,
@@ -222,6 +224,29 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
             r.expert_collision_logged,
             r.expert_offroad
         );
+        let bd = &r.expert_overlap_breakdown;
+        if bd.samples > 0 {
+            let share = |c: usize| c as f64 / bd.samples as f64;
+            let steps: Vec<String> = bd
+                .by_step
+                .iter()
+                .enumerate()
+                .map(|(k, &c)| format!("{}:{:.2}", k + 1, share(c)))
+                .collect();
+            println!(
+                "    their first overlap ({} samples): at step {}; agent ahead {:.2} / behind {:.2} / beside {:.2}; vehicle {:.2} / pedestrian {:.2} / bicycle {:.2}; expert standing {:.2}; agent unlogged at that step {:.2}",
+                bd.samples,
+                steps.join(" "),
+                share(bd.ahead_behind_beside[0]),
+                share(bd.ahead_behind_beside[1]),
+                share(bd.ahead_behind_beside[2]),
+                share(bd.by_category[0]),
+                share(bd.by_category[1]),
+                share(bd.by_category[2]),
+                share(bd.ego_standing),
+                share(bd.unlogged),
+            );
+        }
         println!(
             "  expert future colliding with constant-velocity agents (baseline) {:.3} (at fault {:.3})",
             r.expert_collision_cv[0], r.expert_collision_cv[1]
@@ -306,6 +331,7 @@ struct Acc {
     cv_fde: f64,
     coll: Vec<f64>,
     expert_pred: usize,
+    expert_breakdown: OverlapBreakdown,
     expert_logged: usize,
     expert_fault: usize,
     /// Samples whose expert future overlaps constant-velocity agents (any, at fault).
@@ -513,6 +539,9 @@ impl Acc {
             }
             let ec = expert_collisions(batch, b, d, &out.agents, (el, ew), dt, drivable);
             self.expert_pred += ec.predicted as usize;
+            if let Some(f) = &ec.first_predicted {
+                self.expert_breakdown.add(f, d.t);
+            }
             self.expert_logged += ec.logged as usize;
             self.expert_fault += ec.predicted_at_fault as usize;
             let ecv = expert_collisions(batch, b, d, &cv_agents, (el, ew), dt, drivable);
@@ -549,6 +578,7 @@ impl Acc {
             collision_rate: stats(&self.coll),
             offroad_rate: stats(&self.off),
             expert_collision_predicted: self.expert_pred as f64 / n,
+            expert_overlap_breakdown: self.expert_breakdown.clone(),
             expert_collision_predicted_at_fault: self.expert_fault as f64 / n,
             expert_collision_cv: [self.expert_cv[0] as f64 / n, self.expert_cv[1] as f64 / n],
             expert_offroad: self.expert_off as f64 / n,
@@ -594,10 +624,68 @@ fn agent_row(a: Option<&AgentErrors>) -> [f64; 5] {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct ExpertCollisions {
     predicted: bool,
+    /// Where the expert first overlaps a predicted agent, when it does.
+    first_predicted: Option<FirstOverlap>,
     predicted_at_fault: bool,
     logged: bool,
     offroad: bool,
     runs_red: bool,
+}
+
+/// The first overlap of the expert future with a predicted agent: what kind of overlap the
+/// transition model's error makes (the breakdown printed by `eval open-loop`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FirstOverlap {
+    /// Future step (0-based) of the first overlap.
+    step: usize,
+    /// The agent's present position in the anchor (ego) frame: its x and y.
+    rel: (f32, f32),
+    /// `agents_category` of the agent (0 vehicle, 1 pedestrian, 2 bicycle).
+    category: u8,
+    /// The agent has no logged pose at that step (left the log or the radius).
+    unlogged: bool,
+    /// The expert moves less than 1 m over its whole future.
+    ego_standing: bool,
+}
+
+/// Counts of the samples whose expert future overlaps a predicted agent, by the kind of their
+/// first overlap ([`FirstOverlap`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct OverlapBreakdown {
+    /// Samples with an overlap.
+    pub samples: usize,
+    /// By the step of the first overlap (index = step, 0-based).
+    pub by_step: Vec<usize>,
+    /// The agent was ahead of the ego (within 45 deg of its heading, from the rear axle),
+    /// behind it (within 45 deg of its back), or beside it.
+    pub ahead_behind_beside: [usize; 3],
+    /// The agent is a vehicle, a pedestrian, a bicycle.
+    pub by_category: [usize; 3],
+    /// The expert stands (< 1 m over its future).
+    pub ego_standing: usize,
+    /// The agent has no logged pose at the overlap step.
+    pub unlogged: usize,
+}
+
+impl OverlapBreakdown {
+    fn add(&mut self, f: &FirstOverlap, steps: usize) {
+        if self.by_step.len() < steps {
+            self.by_step.resize(steps, 0);
+        }
+        self.samples += 1;
+        self.by_step[f.step.min(steps.saturating_sub(1))] += 1;
+        let side = if f.rel.0 > f.rel.1.abs() {
+            0
+        } else if f.rel.0 < -f.rel.1.abs() {
+            1
+        } else {
+            2
+        };
+        self.ahead_behind_beside[side] += 1;
+        self.by_category[(f.category as usize).min(2)] += 1;
+        self.ego_standing += f.ego_standing as usize;
+        self.unlogged += f.unlogged as usize;
+    }
 }
 
 fn expert_collisions(
@@ -630,6 +718,9 @@ fn expert_collisions(
             .any(|a| a.overlaps(&ego))
         {
             r.predicted = true;
+            if r.first_predicted.is_none() {
+                r.first_predicted = first_overlap(batch, b, d, pred, &ego, t);
+            }
         }
         if rule_selector::ego_collides(batch, pred, b, t, dims, dt, (pose, v, el, ew), true) {
             r.predicted_at_fault = true;
@@ -661,6 +752,44 @@ fn expert_collisions(
         }
     }
     r
+}
+
+/// The first present agent (slot order) whose predicted box at step `t` overlaps `ego`, with
+/// where it was and whether the expert stands ([`FirstOverlap`]).
+fn first_overlap(
+    batch: &Batch,
+    b: usize,
+    d: &Dims,
+    pred: &[f32],
+    ego: &OrientedBox,
+    t: usize,
+) -> Option<FirstOverlap> {
+    let i = (0..d.n).find(|&i| {
+        let a = ((b * d.n + i) * d.h1 + d.h1 - 1) * D_A;
+        let p = ((b * d.n + i) * d.t + t) * 3;
+        batch.agents_mask[(b * d.n + i) * d.h1 + d.h1 - 1]
+            && OrientedBox {
+                pose: Pose::new(pred[p], pred[p + 1], pred[p + 2]),
+                length: batch.agents[a + 6].max(0.1),
+                width: batch.agents[a + 7].max(0.1),
+            }
+            .overlaps(ego)
+    })?;
+    let a = ((b * d.n + i) * d.h1 + d.h1 - 1) * D_A;
+    let last = (0..d.t)
+        .rev()
+        .find(|&k| batch.ego_future_mask[b * d.t + k])
+        .map(|k| {
+            let g = &batch.ego_future[(b * d.t + k) * 3..(b * d.t + k) * 3 + 2];
+            g[0].hypot(g[1])
+        });
+    Some(FirstOverlap {
+        step: t,
+        rel: (batch.agents[a], batch.agents[a + 1]),
+        category: batch.agents[a + 9].round().clamp(0.0, 255.0) as u8,
+        unlogged: !batch.agents_future_mask[(b * d.n + i) * d.t + t],
+        ego_standing: last.is_some_and(|m| m < 1.0),
+    })
 }
 
 /// The valid route nearest to `p` and the arc length of `p`'s nearest route point along it.
@@ -837,6 +966,7 @@ mod tests {
         let a = (d.h1 - 1) * D_A;
         batch.agents[a + 6] = 4.0;
         batch.agents[a + 7] = 2.0;
+        batch.agents[a + 1] = 0.0;
         let mut pred = vec![0.0f32; d.n * d.t * 3];
         for t in 0..d.t {
             pred[t * 3] = 9.5;
@@ -860,6 +990,21 @@ mod tests {
         }
         // Parked agent on the path of a moving ego: a stopped-track collision, at fault.
         assert_eq!(run(&batch, &pred), (true, true, false));
+        // First at the last step: the front (x + 3.461) passes the agent's rear (6.5) only at
+        // x = 4; the agent ahead, a pedestrian here, logged at that step; the expert drives 4 m.
+        batch.agents[a + 9] = 1.0;
+        let first = |batch: &Batch, pred: &[f32]| {
+            expert_collisions(batch, 0, &d, pred, (el, ew), 1.0, &all).first_predicted
+        };
+        let f = first(&batch, &pred).expect("an overlap");
+        assert_eq!(f.step, 3);
+        assert_eq!(f.rel, (8.5, 0.0));
+        assert_eq!(f.category, 1);
+        assert!(!f.unlogged && !f.ego_standing);
+        batch.agents_future_mask[3] = false;
+        assert!(first(&batch, &pred).expect("an overlap").unlogged);
+        batch.agents_future_mask[3] = true;
+        batch.agents[a + 9] = 0.0;
         // Logged future on the path too (8.5, 0).
         for t in 0..d.t {
             batch.agents_future[t * 3..t * 3 + 2].copy_from_slice(&[8.5, 0.0]);
@@ -872,6 +1017,26 @@ mod tests {
             pred[t * 3] = (t + 1) as f32 - 2.0;
         }
         assert_eq!(run(&batch, &pred), (true, false, true));
+        // Its front (-1 + 2) is past the ego's rear (1 - 0.539) from the first step on.
+        let f = first(&batch, &pred).expect("an overlap");
+        assert_eq!((f.step, f.rel), (0, (-2.0, 0.0)));
+        let mut bd = OverlapBreakdown::default();
+        bd.add(&f, d.t);
+        bd.add(
+            &FirstOverlap {
+                step: 2,
+                rel: (1.0, 3.0),
+                category: 2,
+                unlogged: true,
+                ego_standing: true,
+            },
+            d.t,
+        );
+        assert_eq!(bd.samples, 2);
+        assert_eq!(bd.by_step, vec![1, 0, 1, 0]);
+        assert_eq!(bd.ahead_behind_beside, [0, 1, 1]);
+        assert_eq!(bd.by_category, [1, 0, 1]);
+        assert_eq!((bd.ego_standing, bd.unlogged), (1, 1));
         // The expert's corners leave a road of half-width 1 m (ego half-width 1.0 + 0.0 lateral
         // sits exactly on the edge; 1.2 m of lateral offset at the last step leaves it).
         let narrow = |_: &Batch, _: usize, _: f32, y: f32| y.abs() <= 1.0;

@@ -261,7 +261,7 @@ where
     std::fs::create_dir_all(run).map_err(|e| TrainError::io(run, e))?;
     std::fs::write(run.join("config.yaml"), cfg.to_yaml())
         .map_err(|e| TrainError::io(run.join("config.yaml"), e))?;
-    dev_ad.seed(cfg.training.seed);
+    crate::model::layers::seed(&dev_ad, cfg.training.seed);
     let mut planner = Planner::new(cfg, &dev_ad);
     if let Some(init) = &cfg.training.init_from {
         planner = checkpoint::load_model(Path::new(init), planner)?;
@@ -328,7 +328,10 @@ where
             check_batch(&batch, &dims)?;
             let t0 = Instant::now();
             // Dropout draws from the device RNG: reseed per step so a resumed run matches.
-            dev_ad.seed(cfg.training.seed ^ state.step.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+            crate::model::layers::seed(
+                &dev_ad,
+                cfg.training.seed ^ state.step.wrapping_mul(0x9e37_79b9_7f4a_7c15),
+            );
             if cfg.training.stage == Stage::Rl && state.step.is_multiple_of(cfg.ppo.update_interval)
             {
                 old = planner.valid();
@@ -460,7 +463,7 @@ pub fn bench_stage(
     check_batch(batch, &dims)?;
     let dev = device.clone().without_autodiff();
     let dev_ad = autodiff_device(&dev);
-    dev_ad.seed(cfg.training.seed);
+    crate::model::layers::seed(&dev_ad, cfg.training.seed);
     let mut c = cfg.clone();
     c.training.stage = stage;
     let mut planner = Planner::new(&c, &dev_ad);
@@ -507,7 +510,7 @@ pub fn first_losses(
     let dims = Dims::from_config(&cfg.features);
     let dev = device.clone().without_autodiff();
     let dev_ad = autodiff_device(&dev);
-    dev_ad.seed(cfg.training.seed);
+    crate::model::layers::seed(&dev_ad, cfg.training.seed);
     let mut c = cfg.clone();
     c.training.stage = stage;
     c.model.dropout = 0.0;
@@ -758,7 +761,7 @@ mod training_tests {
         let _g = testkit::rng_lock();
         let dev = Device::flex();
         let dev_ad = autodiff_device(&dev);
-        dev_ad.seed(cfg.training.seed);
+        crate::model::layers::seed(&dev_ad, cfg.training.seed);
         let planner = Planner::new(cfg, &dev_ad);
         let old = planner.valid();
         let batch = testkit::synthetic_batch(&cfg.features, 4, 3);

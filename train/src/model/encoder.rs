@@ -3,9 +3,7 @@
 
 use burn::module::Module;
 use burn::nn::activation::ActivationConfig;
-use burn::nn::transformer::{
-    TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput,
-};
+use burn::nn::transformer::{TransformerEncoder, TransformerEncoderConfig};
 use burn::tensor::{Bool, Device, Tensor};
 use carp_cache::batch::{D_A, D_M};
 
@@ -118,9 +116,7 @@ impl Backbone {
         let tokens = Tensor::cat(vec![ego_f, ag_f, st_f, ln_f, pg_f], 1);
         let valid = Tensor::cat(vec![ego_v, ag_v, st_v, ln_v, pg_v], 1);
         let pad = valid.lower_elem(0.5);
-        let tokens = self
-            .fusion
-            .forward(TransformerEncoderInput::new(tokens).mask_pad(pad.clone()));
+        let tokens = super::layers::encode(&self.fusion, tokens, Some(pad.clone()));
         SceneTokens { tokens, pad }
     }
 }

@@ -4,7 +4,7 @@
 //! pose x, y, heading) and a value head read the result.
 
 use burn::module::Module;
-use burn::nn::transformer::{TransformerDecoder, TransformerDecoderInput, TransformerEncoderInput};
+use burn::nn::transformer::TransformerDecoder;
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::{Device, Tensor};
 
@@ -129,9 +129,7 @@ impl Generator {
         let pad = Tensor::cat(vec![ego_v, ag_v, ln_v, pg_v], 1).lower_elem(0.5);
         // Fuse the view's tokens by self-attention as the s_0 backbone does (the ego token is
         // always valid, so no row is fully padded).
-        let memory = bb
-            .fusion
-            .forward(TransformerEncoderInput::new(memory).mask_pad(pad.clone()));
+        let memory = super::layers::encode(&bb.fusion, memory, Some(pad.clone()));
         let query = if self.consistent {
             let route = if self.lon_lat {
                 let (rf, _) = enc.route.forward(tok.route.0, tok.route.1);
@@ -144,10 +142,8 @@ impl Generator {
         } else {
             self.vanilla_query.forward(Tensor::ones([x, 1, 1], &dev))
         };
-        let out: Tensor<2> = self
-            .decoder
-            .forward(TransformerDecoderInput::new(query, memory).memory_mask_pad(pad))
-            .reshape([x, d]);
+        let out: Tensor<2> =
+            super::layers::decode(&self.decoder, query, memory, Some(pad)).reshape([x, d]);
         let p = self.policy.forward(out.clone());
         // Actions in units of ACTION_SCALE (metres, metres, radians) per step.
         let scale = Tensor::<1>::from_floats(ACTION_SCALE, &dev).reshape([1, 3]);

@@ -5,6 +5,7 @@ pub mod encoder;
 pub mod generator;
 pub mod init;
 pub mod ivm;
+pub mod layers;
 pub mod pointnet;
 pub mod selector;
 pub mod transition;

@@ -4,9 +4,7 @@
 
 use burn::module::Module;
 use burn::nn::activation::ActivationConfig;
-use burn::nn::transformer::{
-    TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput,
-};
+use burn::nn::transformer::{TransformerDecoder, TransformerDecoderConfig};
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Int, Tensor, TensorData};
@@ -125,9 +123,7 @@ impl ModeSelector {
             .mode_proj
             .forward(Tensor::cat(vec![rf4, lon4], 3))
             .reshape([b, lat * self.n_lon, d]);
-        let out = self
-            .decoder
-            .forward(TransformerDecoderInput::new(q, scene.tokens).memory_mask_pad(scene.pad));
+        let out = super::layers::decode(&self.decoder, q, scene.tokens, Some(scene.pad));
         let nm = lat * self.n_lon;
         let logits: Tensor<2> = self.score.forward(out.clone()).reshape([b, nm]);
         let logits = logits.mask_fill(mode_valid.lower_elem(0.5), -1e4);
