@@ -30,11 +30,16 @@ pub fn seed(dev: &Device, seed: u64) {
     *MASKS.lock().unwrap_or_else(|e| e.into_inner()) = Some(Rng::new(seed ^ 0x6d61_736b));
 }
 
-/// A {0, 1} keep-mask shaped as `x`, each element kept with probability `keep`.
+/// A scaled keep-mask shaped as `x`: each element `1 / keep` with probability `keep`, else 0, so
+/// dropout is one multiply in the autodiff graph (`x * (m / keep)` equals `(x * m) / keep` bit
+/// for bit, values and gradients, with `m` in {0, 1}).
 fn keep_mask<const D: usize>(x: &Tensor<D>, keep: f64) -> Tensor<D> {
     let dev = x.device();
+    let scale = (1.0 / keep) as f32;
     if dev.clone().without_autodiff() != Device::flex() {
-        return x.random_like(Distribution::Bernoulli(keep));
+        return x
+            .random_like(Distribution::Bernoulli(keep))
+            .mul_scalar(scale);
     }
     let shape = x.shape();
     let n = shape.num_elements();
@@ -48,7 +53,7 @@ fn keep_mask<const D: usize>(x: &Tensor<D>, keep: f64) -> Tensor<D> {
             let bits = rng.next_u64();
             for half in [bits & 0xffff_ffff, bits >> 32] {
                 if v.len() < n {
-                    v.push(if half < threshold { 1.0f32 } else { 0.0 });
+                    v.push(if half < threshold { scale } else { 0.0 });
                 }
             }
         }
@@ -63,7 +68,7 @@ pub fn dropout<const D: usize>(d: &Dropout, x: Tensor<D>) -> Tensor<D> {
     }
     let keep = 1.0 - d.prob;
     let mask = keep_mask(&x, keep);
-    (x * mask) * (1.0 / keep)
+    x * mask
 }
 
 /// Multi-head attention context [B, Lq, D] of `query` over `key`/`value`, pad-masked keys
@@ -282,6 +287,14 @@ mod tests {
         assert_eq!(a, crate::tensors::to_vec(dropout(&d, x.clone())));
         seed(&dev, 6);
         assert_ne!(a, crate::tensors::to_vec(dropout(&d, x.clone())));
+        // The gradient of sum(dropout(x)) is the scaled mask itself: 1 / 0.75 where kept, 0 else.
+        let xg =
+            Tensor::<3>::random([4, 50, 50], Distribution::Normal(0.0, 1.0), &dev).require_grad();
+        seed(&dev, 5);
+        let y = dropout(&d, xg.clone());
+        let grads = y.sum().backward();
+        let g = crate::tensors::to_vec(xg.grad(&grads).expect("x has a gradient"));
+        assert!(g.iter().zip(&a).all(|(gv, av)| gv == av), "gradient = mask");
         // Outside autodiff (validation, inference) dropout is off, as burn's.
         let plain = Tensor::<3>::ones([4, 50, 50], &Device::flex());
         assert!(
