@@ -7,7 +7,7 @@
 # (devkit OLS) and carp's open-loop ADE on the held-out cache. Writes OUT/results.md.
 #
 # Usage: scripts/reproduce-cpu.sh [OUT]   (default out/reproduce-cpu; reruns resume)
-# Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=12 MINUTES=3 TM_STEPS=600 RL_STEPS=400
+# Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=12 MINUTES=3 TM_STEPS=6400 RL_STEPS=400
 #   IL_EPOCHS=6 SCENARIOS=96 (12 held-out logs give 84) OL_BATCHES=10 ABLATION=1 (0 skips the vanilla-RL run)
 #   RULES=0 (1 adds the RL run with the rule selector's reward terms, configs/train/cpu-rl-rules.yaml)
 # Learned planners are scored CLS-NR + OLS; CLS-R (reactive agents) for the baselines only. 24
@@ -22,7 +22,7 @@ OUT="${1:-out/reproduce-cpu}"
 TRAIN_LOGS="${TRAIN_LOGS:-24}"
 EVAL_LOGS="${EVAL_LOGS:-12}"
 MINUTES="${MINUTES:-3}"
-TM_STEPS="${TM_STEPS:-600}"
+TM_STEPS="${TM_STEPS:-6400}"
 RL_STEPS="${RL_STEPS:-400}"
 IL_EPOCHS="${IL_EPOCHS:-6}"
 SCENARIOS="${SCENARIOS:-96}"
@@ -51,11 +51,16 @@ done
 "$CARP" inspect "$OUT/train/cache" | tee "$OUT/train-mix.txt"
 stamp "data"
 
-echo "== train: transition model ($TM_STEPS steps) + IL planner ($IL_EPOCHS epochs)"
-sed "s/^  epochs: .*/  epochs: $IL_EPOCHS/" configs/train/cpu-il.yaml > "$OUT/il.yaml"
-"$CARP" train --config "$OUT/il.yaml" --cache "$OUT/train/cache" --out "$OUT/run-il" \
-  --transition-steps "$TM_STEPS"
-stamp "transition + IL"
+echo "== train: transition model ($TM_STEPS steps, configs/train/cpu-transition.yaml)"
+sed "s/^  max_steps: .*/  max_steps: $TM_STEPS/" configs/train/cpu-transition.yaml > "$OUT/transition.yaml"
+"$CARP" train --config "$OUT/transition.yaml" --cache "$OUT/train/cache" --out "$OUT/run-tm"
+stamp "transition"
+TM="$OUT/run-tm/checkpoints/$(cat "$OUT/run-tm/checkpoints/latest")"
+echo "== train: IL planner ($IL_EPOCHS epochs) on the frozen transition model"
+sed -e "s/^  epochs: .*/  epochs: $IL_EPOCHS/" -e "s|^training:|training:\n  init_from: $TM|" \
+  configs/train/cpu-il.yaml > "$OUT/il.yaml"
+"$CARP" train --config "$OUT/il.yaml" --cache "$OUT/train/cache" --out "$OUT/run-il"
+stamp "IL"
 IL="$OUT/run-il/checkpoints/$(cat "$OUT/run-il/checkpoints/latest")"
 rl_config() { # $1 source config, $2 output
   sed -e "s/^  max_steps: .*/  max_steps: $RL_STEPS/" -e "s|^training:|training:\n  init_from: $IL|" "$1" > "$2"
@@ -81,18 +86,32 @@ if [ "$RULES" = 1 ]; then
 fi
 TRAIN_S=$(( $(date +%s) - T0 ))
 
-echo "== eval on the held-out logs"
+echo "== eval on the held-out logs (two jobs side by side: each keeps about one core busy)"
 EV="$OUT/train/../eval"
-for r in $RUNS; do
-  "$CARP" eval open-loop --run "$OUT/run-$r" --cache "$EV/cache" --val-every 1 --max-batches "$OL_BATCHES" --json \
-    > "$OUT/open-loop-$r.json"
+eval_run() { # $1 = a run name of RUNS: open loop, then closed loop (CLS-NR + OLS) at 1 Hz
+  "$CARP" eval open-loop --run "$OUT/run-$1" --cache "$EV/cache" --val-every 1 --max-batches "$OL_BATCHES" --json \
+    > "$OUT/open-loop-$1.json"
+  "$CARP" eval closed-loop --index "$EV/cache/index.arrow" --maps "$EV/synth/maps" --out "$OUT/cl-$1" \
+    --max-scenarios "$SCENARIOS" --planners "" --run "$OUT/run-$1" --cache "$EV/cache" --one-hz --ols
+}
+eval_base() {
+  "$CARP" eval closed-loop --index "$EV/cache/index.arrow" --maps "$EV/synth/maps" --out "$OUT/cl-base" \
+    --max-scenarios "$SCENARIOS" --planners expert,cv,idm --ols --reactive
+}
+jobs_run=0 fail=0
+for job in base $RUNS; do
+  if [ "$jobs_run" -ge 2 ]; then wait -n || fail=1; jobs_run=$((jobs_run - 1)); fi
+  if [ "$job" = base ]; then eval_base > "$OUT/eval-base.log" 2>&1 &
+  else eval_run "$job" > "$OUT/eval-$job.log" 2>&1 & fi
+  jobs_run=$((jobs_run + 1))
 done
-"$CARP" eval closed-loop --index "$EV/cache/index.arrow" --maps "$EV/synth/maps" --out "$OUT/cl-base" \
-  --max-scenarios "$SCENARIOS" --planners expert,cv,idm --ols --reactive
-for r in $RUNS; do
-  "$CARP" eval closed-loop --index "$EV/cache/index.arrow" --maps "$EV/synth/maps" --out "$OUT/cl-$r" \
-    --max-scenarios "$SCENARIOS" --planners "" --run "$OUT/run-$r" --cache "$EV/cache" --one-hz --ols
-done
+# `wait` alone would hide a failed job: collect each status.
+for p in $(jobs -p); do wait "$p" || fail=1; done
+if [ "$fail" = 1 ]; then
+  tail -n 20 "$OUT"/eval-*.log
+  echo "an evaluation job failed (logs: $OUT/eval-*.log)" >&2
+  exit 1
+fi
 stamp "eval"
 
 echo "== results"

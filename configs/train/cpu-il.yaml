@@ -1,8 +1,9 @@
 # CPU recipe (scripts/reproduce-cpu.sh), stage 2a: imitation-learning planner on 2 cores.
-# The transition model (stage 1) is trained first by `carp train --transition-steps`.
+# `init_from` (appended by the script) is the transition model of cpu-transition.yaml (stage 1).
 model:
   d_model: 64
   layers: 1
+  transition_layers: 2   # the transition model of cpu-transition.yaml
   heads: 4
   dropout: 0.1
 training:

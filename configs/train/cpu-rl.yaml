@@ -11,6 +11,7 @@
 model:
   d_model: 64
   layers: 1
+  transition_layers: 2   # the transition model of cpu-transition.yaml
   heads: 4
   dropout: 0.1
 training:

@@ -2,6 +2,7 @@
 model:
   d_model: 256
   layers: 3
+  transition_layers: 0  # the transition model's encoder layers, 0 = `layers` (not in the paper)
   heads: 8
   dropout: 0.1
   ff_mult: 4

@@ -178,6 +178,11 @@ pub fn train_run(
         s1.training.stage = Stage::Transition;
         if o.transition_steps > 0 {
             s1.training.max_steps = o.transition_steps;
+            // The steps decide stage 1's length, not the planner's epochs.
+            s1.training.epochs = s1.training.epochs.max(epochs_for_steps(
+                o.transition_steps,
+                train_loader.batches_per_epoch(),
+            ));
         }
         let dir = out.join("transition");
         let r = train_stage(
@@ -209,6 +214,12 @@ pub fn train_run(
         println!("  checkpoint: {}", c.display());
     }
     Ok(r)
+}
+
+/// Epochs that hold `steps` optimiser steps of `batches_per_epoch` batches each.
+fn epochs_for_steps(steps: u64, batches_per_epoch: usize) -> usize {
+    let per = batches_per_epoch.max(1) as u64;
+    steps.div_ceil(per) as usize
 }
 
 fn stage_label(s: Stage) -> &'static str {
@@ -458,4 +469,19 @@ fn tempfile_dir(cache: &Path) -> Result<PathBuf> {
         .join(format!("bench-train-{}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     Ok(dir)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::epochs_for_steps;
+
+    #[test]
+    fn stage_one_gets_the_epochs_its_steps_need() {
+        // 6,400 steps of 225 batches an epoch (run3's training cache at batch 16): 28.4 epochs.
+        assert_eq!(epochs_for_steps(6_400, 225), 29);
+        assert_eq!(epochs_for_steps(450, 225), 2);
+        assert_eq!(epochs_for_steps(451, 225), 3);
+        // An empty loader still gives a finite count.
+        assert_eq!(epochs_for_steps(5, 0), 5);
+    }
 }

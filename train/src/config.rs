@@ -46,6 +46,12 @@ pub struct ModelConfig {
     pub d_model: usize,
     /// Transformer layers (encoder and decoders).
     pub layers: usize,
+    /// Encoder layers of the transition model alone (0 = `layers`). The frozen transition model
+    /// is trained once and only run forward in stage 2, so it can be deeper than the planner at
+    /// little cost there; on generated data two layers halved its at-fault overlaps with the
+    /// expert (`docs/planner-diagnostics.md`, "Two encoder layers"). Not in the paper.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub transition_layers: usize,
     /// Attention heads.
     pub heads: usize,
     /// Dropout of the Transformer layers.
@@ -59,11 +65,27 @@ pub struct ModelConfig {
     pub log_std_max: f64,
 }
 
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+impl ModelConfig {
+    /// Encoder layers of the transition model: `transition_layers`, or `layers` when that is 0.
+    pub fn transition_encoder_layers(&self) -> usize {
+        if self.transition_layers == 0 {
+            self.layers
+        } else {
+            self.transition_layers
+        }
+    }
+}
+
 impl Default for ModelConfig {
     fn default() -> Self {
         Self {
             d_model: 256,
             layers: 3,
+            transition_layers: 0,
             heads: 8,
             dropout: 0.1,
             ff_mult: 4,
@@ -436,6 +458,21 @@ mod tests {
     use super::*;
 
     #[test]
+    fn transition_layers_default_to_layers_and_leave_old_hashes_alone() {
+        let mut c = TrainConfig::default();
+        assert_eq!(c.model.transition_encoder_layers(), 3);
+        // Unset (0), the key is not written, so configs and run hashes from before it existed
+        // are unchanged (a resumed run compares hashes).
+        assert!(!c.to_yaml().contains("transition_layers"));
+        let before = c.hash_hex();
+        c.model.transition_layers = 2;
+        assert_eq!(c.model.transition_encoder_layers(), 2);
+        assert_ne!(c.hash_hex(), before);
+        let back = TrainConfig::from_yaml(&c.to_yaml(), "t").unwrap();
+        assert_eq!(back.model.transition_layers, 2);
+    }
+
+    #[test]
     fn defaults_are_paper_values() {
         let c = TrainConfig::default();
         assert_eq!(
@@ -524,5 +561,27 @@ mod tests {
             (s.model.d_model, s.model.layers, s.training.batch_size),
             (64, 1, 16)
         );
+    }
+
+    /// Each recipe stage loads the previous stage's checkpoint into a planner built from its own
+    /// config, so the CPU recipe's configs must agree on the whole model section.
+    #[test]
+    fn cpu_recipe_configs_share_one_model() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/train");
+        let tm = TrainConfig::from_file(&root.join("cpu-transition.yaml")).unwrap();
+        assert_eq!(tm.training.stage, Stage::Transition);
+        assert_eq!(tm.model.transition_encoder_layers(), 2);
+        for f in [
+            "cpu-il.yaml",
+            "cpu-rl.yaml",
+            "cpu-rl-vanilla.yaml",
+            "cpu-rl-rules.yaml",
+        ] {
+            let c = TrainConfig::from_file(&root.join(f)).unwrap();
+            assert_eq!(
+                c.model, tm.model,
+                "{f}: model section differs from cpu-transition.yaml"
+            );
+        }
     }
 }

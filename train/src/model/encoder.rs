@@ -55,21 +55,27 @@ pub struct Backbone {
     pub fusion: TransformerEncoder,
 }
 
-/// Transformer encoder config from the model config (ReLU, dropout as configured).
-pub fn encoder_config(cfg: &TrainConfig) -> TransformerEncoderConfig {
+/// Transformer encoder config of `layers` layers from the model config (ReLU, dropout as
+/// configured).
+pub fn encoder_config(cfg: &TrainConfig, layers: usize) -> TransformerEncoderConfig {
     let m = &cfg.model;
-    TransformerEncoderConfig::new(m.d_model, m.d_model * m.ff_mult, m.heads, m.layers)
+    TransformerEncoderConfig::new(m.d_model, m.d_model * m.ff_mult, m.heads, layers)
         .with_dropout(m.dropout)
         .with_norm_first(true)
         .with_activation(ActivationConfig::Relu)
 }
 
 impl Backbone {
-    /// New backbone.
+    /// New backbone with `model.layers` encoder layers.
     pub fn new(cfg: &TrainConfig, dev: &Device) -> Self {
+        Self::with_layers(cfg, cfg.model.layers, dev)
+    }
+
+    /// New backbone with `layers` encoder layers (the transition model's may differ).
+    pub fn with_layers(cfg: &TrainConfig, layers: usize, dev: &Device) -> Self {
         Self {
             enc: Encoders::new(cfg.model.d_model, dev),
-            fusion: encoder_config(cfg).init(dev),
+            fusion: encoder_config(cfg, layers).init(dev),
         }
     }
 

@@ -37,7 +37,7 @@ impl TransitionModel {
         let d = cfg.model.d_model;
         let t = cfg.features.future_steps;
         Self {
-            backbone: Backbone::new(cfg, dev),
+            backbone: Backbone::with_layers(cfg, cfg.model.transition_encoder_layers(), dev),
             head: Mlp::new(d, d, t * 3, dev),
             steps: t,
             dt: cfg.features.future_step_s as f32,
@@ -258,5 +258,40 @@ mod tests {
         let l = crate::tensors::scalar(m.loss(pred, &bt));
         let want = 3.0 + (std::f32::consts::TAU - 6.2);
         assert!((l - want).abs() < 1e-4, "loss {l}, want {want}");
+    }
+
+    #[test]
+    fn transition_layers_deepen_the_transition_model_alone() {
+        let _g = testkit::rng_lock();
+        let mut cfg = TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.heads = 2;
+        cfg.model.layers = 1;
+        let dev = Device::flex();
+        let layers = |p: &crate::model::Planner| {
+            (
+                p.transition.backbone.fusion.layers.len(),
+                p.generator.backbone.fusion.layers.len(),
+            )
+        };
+        assert_eq!(layers(&crate::model::Planner::new(&cfg, &dev)), (1, 1));
+        cfg.model.transition_layers = 2;
+        let p = crate::model::Planner::new(&cfg, &dev);
+        assert_eq!(layers(&p), (2, 1));
+        // The deeper model still runs and, fresh, predicts constant velocity.
+        let batch = testkit::synthetic_batch(&cfg.features, 2, 5);
+        let d = Dims::from_config(&cfg.features);
+        let bt = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        let pred = crate::tensors::to_vec(p.transition.forward(&bt));
+        let f = &cfg.features;
+        let dims = (f.num_agents, f.history_frames, f.future_steps);
+        let cv = constant_velocity_agents(&batch, dims, f.future_step_s as f32);
+        assert_eq!(pred.len(), cv.len());
+        for (g, c) in pred.iter().zip(&cv) {
+            assert!((g - c).abs() < 1e-4, "{g} vs constant velocity {c}");
+        }
     }
 }

@@ -1,0 +1,21 @@
+# CPU recipe (scripts/reproduce-cpu.sh), stage 1: the non-reactive transition model on 2 cores.
+# Two encoder layers (`transition_layers`; the planner keeps one): at 6,400 steps agent ADE 1.19 m
+# (constant-velocity agents 2.38 m) and the expert's logged future runs into its predicted agents in
+# 1.6 % of held-out samples (at fault), against 4.1 % for one layer at the same steps
+# (docs/planner-diagnostics.md, "Two encoder layers"). The model section must equal the planner
+# configs' (cpu-il.yaml, cpu-rl*.yaml): stage 2 loads this checkpoint into the same planner.
+model:
+  d_model: 64
+  layers: 1
+  transition_layers: 2
+  heads: 4
+  dropout: 0.1
+training:
+  stage: transition
+  batch_size: 16
+  lr: 1.0e-3
+  epochs: 60
+  max_steps: 6400       # the script's TM_STEPS
+  plateau_patience: 1
+  checkpoint_every: 200
+  seed: 0
