@@ -9,6 +9,9 @@
 # Usage: scripts/reproduce-cpu.sh [OUT]   (default out/reproduce-cpu; reruns resume)
 # Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=12 MINUTES=3 TM_STEPS=6400 RL_STEPS=400
 #   IL_EPOCHS=6 SCENARIOS=96 (12 held-out logs give 84) OL_BATCHES=10 ABLATION=1 (0 skips the vanilla-RL run)
+#   EVAL2_LOGS=24 (a second held-out set, seed 303, 168 scenarios, closed loop CLS-NR only; 0 skips it)
+#   SCENARIOS2=400: the paired RL - IL figure needs both sets (84 scenarios alone gave intervals of
+#   +-0.07, wider than the gaps between the learned planners)
 #   RULES=0 (1 adds the RL run with the rule selector's reward terms, configs/train/cpu-rl-rules.yaml)
 # Learned planners are scored CLS-NR + OLS; CLS-R (reactive agents) for the baselines only. 24
 # held-out scenarios could not rank planners closer than ~0.1 (single scenarios flip between 0 and 1),
@@ -29,6 +32,8 @@ SCENARIOS="${SCENARIOS:-96}"
 OL_BATCHES="${OL_BATCHES:-10}"
 ABLATION="${ABLATION:-1}"
 RULES="${RULES:-0}"
+EVAL2_LOGS="${EVAL2_LOGS:-24}"
+SCENARIOS2="${SCENARIOS2:-400}"
 if [ -z "${CARP:-}" ]; then
   cargo build --locked -p carp-tools
   CARP="${CARGO_TARGET_DIR:-target}/debug/carp"
@@ -38,9 +43,15 @@ T0=$(date +%s)
 stamp() { echo "$(( $(date +%s) - T0 )) s  $*" | tee -a "$OUT/times.txt"; }
 : > "$OUT/times.txt"
 
-echo "== data: $TRAIN_LOGS training logs (seed 101) and $EVAL_LOGS held-out logs (seed 202), $MINUTES min each"
-for set in train eval; do
-  if [ "$set" = train ]; then n=$TRAIN_LOGS; seed=101; else n=$EVAL_LOGS; seed=202; fi
+echo "== data: $TRAIN_LOGS training logs (seed 101), $EVAL_LOGS + $EVAL2_LOGS held-out logs (seeds 202, 303), $MINUTES min each"
+SETS="train eval"
+[ "$EVAL2_LOGS" -gt 0 ] && SETS="train eval eval2"
+for set in $SETS; do
+  case "$set" in
+    train) n=$TRAIN_LOGS; seed=101 ;;
+    eval) n=$EVAL_LOGS; seed=202 ;;
+    *) n=$EVAL2_LOGS; seed=303 ;;
+  esac
   [ -f "$OUT/$set/cache/manifest.json" ] && continue
   "$CARP" synth --out "$OUT/$set/synth" --logs "$n" --minutes "$MINUTES" --seed "$seed"
   "$CARP" ingest --data "$OUT/$set/synth/data" --maps "$OUT/$set/synth/maps" --out "$OUT/$set/cache" \
@@ -98,18 +109,30 @@ eval_base() {
   "$CARP" eval closed-loop --index "$EV/cache/index.arrow" --maps "$EV/synth/maps" --out "$OUT/cl-base" \
     --max-scenarios "$SCENARIOS" --planners expert,cv,idm --ols --reactive
 }
+EV2="$OUT/eval2"
+eval2() { # $1 = base or a run name: closed loop (CLS-NR) on the second held-out set
+  if [ "$1" = base ]; then set -- base --planners expert,cv,idm
+  else set -- "$1" --planners "" --run "$OUT/run-$1" --cache "$EV2/cache" --one-hz; fi
+  "$CARP" eval closed-loop --index "$EV2/cache/index.arrow" --maps "$EV2/synth/maps" --out "$OUT/cl2-$1" \
+    --max-scenarios "$SCENARIOS2" "${@:2}"
+}
+JOBS="base $RUNS"
+[ "$EVAL2_LOGS" -gt 0 ] && for r in base $RUNS; do JOBS="$JOBS 2:$r"; done
 jobs_run=0 fail=0
-for job in base $RUNS; do
+for job in $JOBS; do
   if [ "$jobs_run" -ge 2 ]; then wait -n || fail=1; jobs_run=$((jobs_run - 1)); fi
-  if [ "$job" = base ]; then eval_base > "$OUT/eval-base.log" 2>&1 &
-  else eval_run "$job" > "$OUT/eval-$job.log" 2>&1 & fi
+  case "$job" in
+    base) eval_base > "$OUT/eval-base.log" 2>&1 & ;;
+    2:*) eval2 "${job#2:}" > "$OUT/eval2-${job#2:}.log" 2>&1 & ;;
+    *) eval_run "$job" > "$OUT/eval-$job.log" 2>&1 & ;;
+  esac
   jobs_run=$((jobs_run + 1))
 done
 # `wait` alone would hide a failed job: collect each status.
 for p in $(jobs -p); do wait "$p" || fail=1; done
 if [ "$fail" = 1 ]; then
-  tail -n 20 "$OUT"/eval-*.log
-  echo "an evaluation job failed (logs: $OUT/eval-*.log)" >&2
+  tail -n 20 "$OUT"/eval*-*.log
+  echo "an evaluation job failed (logs: $OUT/eval*-*.log)" >&2
   exit 1
 fi
 stamp "eval"
@@ -119,8 +142,8 @@ echo "== results"
   echo "# CPU recipe results"
   echo
   echo "Machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); load at the end $(cut -d' ' -f1-3 /proc/loadavg)."
-  echo "Data: $TRAIN_LOGS training logs, $EVAL_LOGS held-out logs x $MINUTES min. Training wall time: $TRAIN_S s."
-  echo "Command: scripts/reproduce-cpu.sh $OUT (TRAIN_LOGS=$TRAIN_LOGS EVAL_LOGS=$EVAL_LOGS MINUTES=$MINUTES TM_STEPS=$TM_STEPS IL_EPOCHS=$IL_EPOCHS RL_STEPS=$RL_STEPS SCENARIOS=$SCENARIOS)"
+  echo "Data: $TRAIN_LOGS training logs, $EVAL_LOGS + $EVAL2_LOGS held-out logs (two sets) x $MINUTES min. Training wall time: $TRAIN_S s."
+  echo "Command: scripts/reproduce-cpu.sh $OUT (TRAIN_LOGS=$TRAIN_LOGS EVAL_LOGS=$EVAL_LOGS EVAL2_LOGS=$EVAL2_LOGS MINUTES=$MINUTES TM_STEPS=$TM_STEPS IL_EPOCHS=$IL_EPOCHS RL_STEPS=$RL_STEPS SCENARIOS=$SCENARIOS)"
   echo
   echo "Closed loop (CLS-NR, held-out scenarios; learned planners queried at 1 Hz):"
   echo
@@ -128,6 +151,14 @@ echo "== results"
   tail -n +3 "$OUT/cl-base/summary.md"
   for r in $RUNS; do tail -n +3 "$OUT/cl-$r/summary.md" | sed "s/^| model |/| $r |/"; done
   echo
+  if [ "$EVAL2_LOGS" -gt 0 ]; then
+    echo "Closed loop (CLS-NR) on the second held-out set ($EVAL2_LOGS logs, seed 303):"
+    echo
+    head -2 "$OUT/cl2-base/summary.md"
+    tail -n +3 "$OUT/cl2-base/summary.md"
+    for r in $RUNS; do tail -n +3 "$OUT/cl2-$r/summary.md" | sed "s/^| model |/| $r |/"; done
+    echo
+  fi
   echo "Closed loop with reactive agents (CLS-R, the devkit's IDM agents, same scenarios; baselines only):"
   echo
   head -2 "$OUT/cl-base/summary_reactive.md"
@@ -160,11 +191,14 @@ PY
   echo
   echo "Paired CLS-NR differences over the same scenarios (bootstrap 95 % interval; 0 inside = not significant):"
   echo
+  both() { # a closed-loop CSV of set 1, and of set 2 beside it when that set was run
+    if [ "$EVAL2_LOGS" -gt 0 ]; then echo "$OUT/$1,$OUT/${1/#cl-/cl2-}"; else echo "$OUT/$1"; fi
+  }
   for pair in "cl-il/model.csv cl-rl/model.csv RL-IL" "cl-base/idm.csv cl-rl/model.csv RL-IDM" \
     "cl-base/cv.csv cl-il/model.csv IL-CV"; do
     set -- $pair
-    echo "    $3:"
-    python3 scripts/paired-cls.py "$OUT/$1" "$OUT/$2" | sed 's/^/      /'
+    if [ "$EVAL2_LOGS" -gt 0 ]; then echo "    $3, both held-out sets:"; else echo "    $3:"; fi
+    python3 scripts/paired-cls.py "$(both "$1")" "$(both "$2")" | sed 's/^/      /'
   done
   echo
   echo "Stage times (s since start):"
