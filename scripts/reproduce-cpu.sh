@@ -10,6 +10,9 @@
 # Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=12 MINUTES=3 TM_STEPS=6400 RL_STEPS=400
 #   IL_EPOCHS=6 SCENARIOS=96 (12 held-out logs give 84) OL_BATCHES=10 ABLATION=1 (0 skips the vanilla-RL run)
 #   EVAL2_LOGS=24 (a second held-out set, seed 303, 168 scenarios, closed loop CLS-NR only; 0 skips it)
+#   RL_EXTEND=0 (N > RL_STEPS: also resume a copy of the RL run to N PPO steps, run-rl-ext, evaluated
+#   beside it; its first RL_STEPS steps are run-rl's; the resumed part matches one long run when
+#   RL_STEPS is a multiple of ppo.update_interval, 8, where the PPO old policy is re-taken anyway)
 #   SCENARIOS2=400: the paired RL - IL figure needs both sets (84 scenarios alone gave intervals of
 #   +-0.07, wider than the gaps between the learned planners)
 #   RULES=0 (1 adds the RL run with the rule selector's reward terms, configs/train/cpu-rl-rules.yaml)
@@ -34,6 +37,7 @@ ABLATION="${ABLATION:-1}"
 RULES="${RULES:-0}"
 EVAL2_LOGS="${EVAL2_LOGS:-24}"
 SCENARIOS2="${SCENARIOS2:-400}"
+RL_EXTEND="${RL_EXTEND:-0}"
 if [ -z "${CARP:-}" ]; then
   cargo build --locked -p carp-tools
   CARP="${CARGO_TARGET_DIR:-target}/debug/carp"
@@ -81,6 +85,15 @@ rl_config configs/train/cpu-rl.yaml "$OUT/rl.yaml"
 "$CARP" train --config "$OUT/rl.yaml" --cache "$OUT/train/cache" --out "$OUT/run-rl"
 stamp "RL"
 RUNS="il rl"
+if [ "$RL_EXTEND" -gt "$RL_STEPS" ]; then
+  echo "== train: RL extended to $RL_EXTEND PPO steps (resumes a copy of run-rl)"
+  # The config hash ignores max_steps, so the copy resumes from run-rl's last checkpoint.
+  [ -d "$OUT/run-rl-ext" ] || cp -r "$OUT/run-rl" "$OUT/run-rl-ext"
+  sed "s/^  max_steps: .*/  max_steps: $RL_EXTEND/" "$OUT/rl.yaml" > "$OUT/rl-ext.yaml"
+  "$CARP" train --config "$OUT/rl-ext.yaml" --cache "$OUT/train/cache" --out "$OUT/run-rl-ext"
+  stamp "RL extended"
+  RUNS="$RUNS rl-ext"
+fi
 if [ "$ABLATION" = 1 ]; then
   echo "== train: ablation, RL with vanilla autoregression"
   rl_config configs/train/cpu-rl-vanilla.yaml "$OUT/rl-vanilla.yaml"
@@ -194,8 +207,12 @@ PY
   both() { # a closed-loop CSV of set 1, and of set 2 beside it when that set was run
     if [ "$EVAL2_LOGS" -gt 0 ]; then echo "$OUT/$1,$OUT/${1/#cl-/cl2-}"; else echo "$OUT/$1"; fi
   }
-  for pair in "cl-il/model.csv cl-rl/model.csv RL-IL" "cl-base/idm.csv cl-rl/model.csv RL-IDM" \
-    "cl-base/cv.csv cl-il/model.csv IL-CV"; do
+  PAIRS=("cl-il/model.csv cl-rl/model.csv RL-IL" "cl-base/idm.csv cl-rl/model.csv RL-IDM"
+    "cl-base/cv.csv cl-il/model.csv IL-CV")
+  if [ "$RL_EXTEND" -gt "$RL_STEPS" ]; then
+    PAIRS+=("cl-il/model.csv cl-rl-ext/model.csv RL($RL_EXTEND)-IL" "cl-rl/model.csv cl-rl-ext/model.csv RL($RL_EXTEND)-RL($RL_STEPS)")
+  fi
+  for pair in "${PAIRS[@]}"; do
     set -- $pair
     if [ "$EVAL2_LOGS" -gt 0 ]; then echo "    $3, both held-out sets:"; else echo "    $3:"; fi
     python3 scripts/paired-cls.py "$(both "$1")" "$(both "$2")" | sed 's/^/      /'
