@@ -132,3 +132,80 @@ pub struct Batch {
     /// [B, T, Km]
     pub knn_map_mask: Vec<bool>,
 }
+
+impl Batch {
+    /// The samples `range` of this batch as a batch of their own (every per-sample array cut at
+    /// its per-sample stride): what a loss part built on its own thread takes.
+    pub fn samples(&self, range: std::ops::Range<usize>) -> Batch {
+        let b = self.size.max(1);
+        fn part<T: Clone>(v: &[T], b: usize, r: &std::ops::Range<usize>) -> Vec<T> {
+            let stride = v.len() / b;
+            v[r.start * stride..r.end * stride].to_vec()
+        }
+        Batch {
+            size: range.len(),
+            tokens: part(&self.tokens, b, &range),
+            locations: part(&self.locations, b, &range),
+            anchor: part(&self.anchor, b, &range),
+            ego_history: part(&self.ego_history, b, &range),
+            ego_history_mask: part(&self.ego_history_mask, b, &range),
+            ego_future: part(&self.ego_future, b, &range),
+            ego_future_mask: part(&self.ego_future_mask, b, &range),
+            ego_future_eval: part(&self.ego_future_eval, b, &range),
+            ego_future_eval_mask: part(&self.ego_future_eval_mask, b, &range),
+            agents: part(&self.agents, b, &range),
+            agents_mask: part(&self.agents_mask, b, &range),
+            agents_future: part(&self.agents_future, b, &range),
+            agents_future_mask: part(&self.agents_future_mask, b, &range),
+            static_objects: part(&self.static_objects, b, &range),
+            static_mask: part(&self.static_mask, b, &range),
+            map_lanes: part(&self.map_lanes, b, &range),
+            map_lanes_mask: part(&self.map_lanes_mask, b, &range),
+            map_polygons: part(&self.map_polygons, b, &range),
+            map_polygons_mask: part(&self.map_polygons_mask, b, &range),
+            routes: part(&self.routes, b, &range),
+            routes_point_mask: part(&self.routes_point_mask, b, &range),
+            routes_mask: part(&self.routes_mask, b, &range),
+            mode_lat: part(&self.mode_lat, b, &range),
+            mode_lon: part(&self.mode_lon, b, &range),
+            mode: part(&self.mode, b, &range),
+            knn_agents: part(&self.knn_agents, b, &range),
+            knn_agents_mask: part(&self.knn_agents_mask, b, &range),
+            knn_map: part(&self.knn_map, b, &range),
+            knn_map_mask: part(&self.knn_map_mask, b, &range),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `samples` cuts every array at its own per-sample stride, and two adjacent cuts
+    /// concatenate back to the whole.
+    #[test]
+    fn samples_cut_each_array_at_its_stride() {
+        let b = Batch {
+            size: 3,
+            tokens: vec!["a".into(), "b".into(), "c".into()],
+            anchor: (0..9).map(f64::from).collect(),
+            agents: (0..12).map(|v| v as f32).collect(),
+            mode: vec![4, 5, 6],
+            knn_map_mask: vec![true, false, true, true, false, false],
+            ..Default::default()
+        };
+        let s = b.samples(1..3);
+        assert_eq!(s.size, 2);
+        assert_eq!(s.tokens, vec!["b".to_string(), "c".into()]);
+        assert_eq!(s.anchor, vec![3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+        assert_eq!(s.agents, vec![4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0]);
+        assert_eq!(s.mode, vec![5, 6]);
+        assert_eq!(s.knn_map_mask, vec![true, true, false, false]);
+        assert!(s.routes.is_empty());
+        let head = b.samples(0..1);
+        let mut joined = head.agents.clone();
+        joined.extend(&s.agents);
+        assert_eq!(joined, b.agents);
+        assert_eq!(head.knn_map_mask, vec![true, false]);
+    }
+}

@@ -15,6 +15,7 @@ model:
   heads: 4
   dropout: 0.1
 training:
+  lanes: 2              # the step's loss parts on both cores (bit-identical on 1 or 2 threads)
   stage: rl
   batch_size: 16
   lr: 1.0e-4

@@ -142,6 +142,12 @@ pub struct TrainingConfig {
     /// Clip each parameter's gradient to this L2 norm before the AdamW step (0 = off, as the
     /// paper, which names none).
     pub grad_clip_norm: f64,
+    /// Lanes of a step on the CPU (`flex`) device, 1 or 2: with 2 the step's loss parts (and the
+    /// RL rollout's two halves) run on two threads, one per core (~1.2-1.4x at the small size),
+    /// holding two parts' graphs at once (paper size: peak RSS ~3.7 instead of ~3.0 GiB); 1 runs
+    /// them one after another (the default: the paper-size config's memory). The result does not
+    /// depend on the thread count, but does on this.
+    pub lanes: usize,
 }
 
 impl Default for TrainingConfig {
@@ -167,6 +173,7 @@ impl Default for TrainingConfig {
             rl_il_weight: 0.0,
             side_task_weight: 1.0,
             grad_clip_norm: 0.0,
+            lanes: 1,
         }
     }
 }
@@ -358,6 +365,12 @@ impl TrainConfig {
         if m.layers == 0 || m.ff_mult == 0 {
             return Err("`model.layers` and `model.ff_mult` must be > 0".into());
         }
+        if !(1..=2).contains(&self.training.lanes) {
+            return Err(format!(
+                "`training.lanes` must be 1 or 2, got {}",
+                self.training.lanes
+            ));
+        }
         if self.training.grad_clip_norm.is_nan() || self.training.grad_clip_norm < 0.0 {
             return Err(format!(
                 "`training.grad_clip_norm` must be >= 0 (0 = off), got {}",
@@ -517,6 +530,9 @@ mod tests {
         let e = TrainConfig::from_yaml("training:\n  grad_clip_norm: -1.0\n", "c").unwrap_err();
         assert!(e.to_string().contains("training.grad_clip_norm"), "{e}");
         assert!(TrainConfig::from_yaml("training:\n  grad_clip_norm: 1.0\n", "c").is_ok());
+        let e = TrainConfig::from_yaml("training:\n  lanes: 3\n", "c").unwrap_err();
+        assert!(e.to_string().contains("training.lanes"), "{e}");
+        assert!(TrainConfig::from_yaml("training:\n  lanes: 1\n", "c").is_ok());
         let e = TrainConfig::from_yaml("ablation:\n  plan_max_accel: -2.0\n", "c").unwrap_err();
         assert!(e.to_string().contains("ablation.plan_max_accel"), "{e}");
         // A run folder's config.yaml written before the key existed still loads (default 2.0).

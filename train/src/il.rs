@@ -116,7 +116,10 @@ pub const IL_CHUNK_BUDGET: usize = 32 * 256;
 
 /// Sample ranges of the IL generator loss for a batch of `b` samples at width `d_model`.
 pub fn il_chunks(b: usize, d_model: usize) -> Vec<std::ops::Range<usize>> {
-    let per = (IL_CHUNK_BUDGET / d_model.max(1)).max(1);
+    // At least two chunks (when b >= 2): the parts of a step run on two lanes, one per core.
+    let per = (IL_CHUNK_BUDGET / d_model.max(1))
+        .max(1)
+        .min(b.div_ceil(2).max(1));
     (0..b).step_by(per).map(|s| s..(s + per).min(b)).collect()
 }
 
@@ -189,9 +192,10 @@ mod tests {
     fn il_chunks_partition_the_batch() {
         assert_eq!(il_chunks(64, 256), vec![0..32, 32..64]);
         assert_eq!(il_chunks(70, 256), vec![0..32, 32..64, 64..70]);
-        assert_eq!(il_chunks(5, 256), vec![0..5]);
+        assert_eq!(il_chunks(5, 256), vec![0..3, 3..5]);
+        assert_eq!(il_chunks(1, 256), vec![0..1]);
         assert_eq!(il_chunks(64, 512), vec![0..16, 16..32, 32..48, 48..64]);
-        assert_eq!(il_chunks(64, 64), vec![0..64]);
+        assert_eq!(il_chunks(64, 64), vec![0..32, 32..64]);
     }
 
     /// The IL generator loss summed over sample chunks, and the accumulated gradients of the

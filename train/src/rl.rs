@@ -13,7 +13,7 @@ use crate::model::ivm::{IvmScene, ViewState};
 use crate::ppo::{clipped_policy_loss, gae_batch};
 use crate::rewards::{DrivableFn, RewardTerms, step_rewards};
 use crate::rng::Rng;
-use crate::rollout::{ViewSpec, rollout, view_to_device};
+use crate::rollout::{Rollout, ViewSpec, rollout, view_to_device};
 use crate::tensors::{BatchTensors, scalar, to_vec};
 
 /// Reward switches from the config.
@@ -106,16 +106,29 @@ pub fn collect(
     spec.hist_keep = drop.hist_keep.clone();
     let noise: Vec<f32> = (0..b * steps * 3).map(|_| rng.normal()).collect();
     let enc = old.generator_backbone(cfg.ablation.backbone_sharing);
-    let ro = rollout(
-        &old.generator,
-        enc,
-        bt_plain,
-        pred_plain,
-        &spec,
-        steps,
-        cfg.features.future_step_s as f32,
-        Some(&noise),
-    );
+    // Views r's rollout (its noise rows are the views' own: noise is [view, step, 3]).
+    let half = |r: std::ops::Range<usize>| {
+        rollout(
+            &old.generator,
+            enc,
+            bt_plain,
+            pred_plain,
+            &spec.views(r.clone()),
+            steps,
+            cfg.features.future_step_s as f32,
+            Some(&noise[r.start * steps * 3..r.end * steps * 3]),
+        )
+    };
+    // On the CPU device with two lanes the two halves of the batch roll out on two threads (a
+    // fixed split, whatever the thread count, so the experience does not depend on it).
+    let two =
+        cfg.training.lanes >= 2 && bt_plain.ego_history.device() == burn::tensor::Device::flex();
+    let ro = if b >= 2 && two {
+        let (x, y) = rayon::join(|| half(0..b / 2), || half(b / 2..b));
+        Rollout::concat(x, y)
+    } else {
+        half(0..b)
+    };
     // Host arrays [B, T'].
     let mut actions = vec![0.0; b * steps * 3];
     let mut poses = vec![0.0; b * steps * 3];

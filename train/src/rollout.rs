@@ -77,7 +77,65 @@ pub struct Rollout {
     pub poses: Vec<Tensor<2>>,
 }
 
+impl ViewSpec {
+    /// The views `r` of this spec.
+    pub fn views(&self, r: std::ops::Range<usize>) -> Self {
+        Self {
+            batch_idx: self.batch_idx[r.clone()].to_vec(),
+            route_idx: self.route_idx[r.clone()].to_vec(),
+            lon: self.lon[r.clone()].to_vec(),
+            route_keep: self.route_keep[r.clone()].to_vec(),
+            hist_keep: self.hist_keep[r].to_vec(),
+        }
+    }
+}
+
 impl Rollout {
+    /// The rollout of views `a` then views `b` (two rollouts of the same steps, views appended):
+    /// what one rollout of both view sets gives, each view being independent of the others.
+    pub fn concat(a: Rollout, b: Rollout) -> Rollout {
+        let cat2 = |x: Tensor<2>, y: Tensor<2>| Tensor::cat(vec![x, y], 0);
+        let views = a
+            .views
+            .into_iter()
+            .zip(b.views)
+            .map(|(x, y)| ViewState {
+                batch_idx: [x.batch_idx, y.batch_idx].concat(),
+                route_idx: [x.route_idx, y.route_idx].concat(),
+                ego_pose: cat2(x.ego_pose, y.ego_pose),
+                ego_vel: cat2(x.ego_vel, y.ego_vel),
+                agent_pose: Tensor::cat(vec![x.agent_pose, y.agent_pose], 0),
+                agent_vel: Tensor::cat(vec![x.agent_vel, y.agent_vel], 0),
+                agent_window: Tensor::cat(vec![x.agent_window, y.agent_window], 0),
+                agent_window_valid: Tensor::cat(
+                    vec![x.agent_window_valid, y.agent_window_valid],
+                    0,
+                ),
+                window_dt: x.window_dt,
+            })
+            .collect();
+        let outputs = a
+            .outputs
+            .into_iter()
+            .zip(b.outputs)
+            .map(|(x, y)| StepOutput {
+                mean: cat2(x.mean, y.mean),
+                log_std: cat2(x.log_std, y.log_std),
+                value: Tensor::cat(vec![x.value, y.value], 0),
+                features: cat2(x.features, y.features),
+            })
+            .collect();
+        let pairs = |x: Vec<Tensor<2>>, y: Vec<Tensor<2>>| {
+            x.into_iter().zip(y).map(|(p, q)| cat2(p, q)).collect()
+        };
+        Rollout {
+            views,
+            outputs,
+            actions: pairs(a.actions, b.actions),
+            poses: pairs(a.poses, b.poses),
+        }
+    }
+
     /// Poses as one tensor [X, T', 3].
     pub fn trajectory(&self) -> Tensor<3> {
         Tensor::stack(self.poses.clone(), 1)

@@ -116,23 +116,163 @@ pub fn autodiff_device(dev: &Device) -> Device {
     }
 }
 
-/// Gradients of one loss part, accumulated into `acc`; returns the part's host value. The
-/// part's autodiff graph is freed here, before the next part is built.
-fn backprop(acc: &mut GradientsAccumulator<Planner>, planner: &Planner, loss: Tensor<1>) -> f32 {
-    let v = scalar(loss.clone());
-    acc.accumulate(
-        planner,
-        GradientsParams::from_grads(loss.backward(), planner),
-    );
-    v
+/// One loss part of a training step: built, backpropagated and freed on its own (see
+/// [`step_grads`]).
+#[derive(Debug, Clone)]
+enum Part {
+    /// The transition model's L1 on these samples (normalised by the whole batch's count).
+    Transition(std::ops::Range<usize>),
+    /// The selector's loss on the whole batch.
+    Selector,
+    /// The IL generator loss on these samples; `anchor`: at the RL stage's IL-anchor weight.
+    Il {
+        samples: std::ops::Range<usize>,
+        anchor: bool,
+    },
+    /// PPO on these rollout steps.
+    Ppo(std::ops::Range<usize>),
+}
+
+/// What a part reports besides its gradients and total.
+enum PartValue {
+    Named(LossValues),
+    Il(f32),
+    Ppo(crate::rl::PpoParts),
+}
+
+/// What one lane (one of a step's two threads) builds its parts' graphs from: a planner whose
+/// parameters are autodiff leaves of its own (same parameter ids) and the batch on the autodiff
+/// device, so two lanes' graphs never share a node (burn merges graphs that do, and one graph is
+/// one lock).
+struct Lane {
+    planner: Planner,
+    inputs: Option<(BatchTensors, Tensor<4>)>,
+}
+
+/// Re-makes every parameter an autodiff leaf of its own, keeping its id and value.
+struct Releaf;
+
+impl burn::module::ModuleMapper for Releaf {
+    fn map_float<const D: usize>(
+        &mut self,
+        param: burn::module::Param<Tensor<D>>,
+    ) -> burn::module::Param<Tensor<D>> {
+        param.map(|t| {
+            let g = t.is_require_grad();
+            let t = t.detach();
+            if g { t.require_grad() } else { t }
+        })
+    }
+}
+
+/// The step's shared, read-only context of the parts.
+struct StepCtx<'a> {
+    batch: &'a Batch,
+    d: Dims,
+    dev_ad: &'a Device,
+    cfg: &'a TrainConfig,
+    anchor_cfg: TrainConfig,
+    drop: &'a DropoutDraw,
+    exp: Option<&'a crate::rl::Experience>,
+    frozen: Option<(&'a Planner, &'a BatchTensors)>,
+    /// Valid (agent, step) count of the whole batch (the transition loss's denominator).
+    agent_count: f32,
+}
+
+/// Builds `part`'s loss on `lane`.
+fn part_loss(part: &Part, lane: &Lane, ctx: &StepCtx<'_>) -> Result<(Tensor<1>, PartValue)> {
+    let p = &lane.planner;
+    Ok(match part {
+        Part::Transition(r) => {
+            let bt = BatchTensors::from_batch(&ctx.batch.samples(r.clone()), &ctx.d, ctx.dev_ad)?;
+            let pred = p.transition.forward(&bt);
+            let l = p.transition.loss_sum(pred, &bt).div_scalar(ctx.agent_count);
+            let v = scalar(l.clone());
+            (l, PartValue::Named(vec![("transition_l1", v)]))
+        }
+        Part::Selector => {
+            let (bt, _) = lane.inputs.as_ref().expect("stage-2 lane inputs");
+            let (l, v) = selector_loss(p, bt, ctx.cfg, ctx.drop);
+            (l, PartValue::Named(v))
+        }
+        Part::Il { samples, anchor } => {
+            let (bt, pred) = lane.inputs.as_ref().expect("stage-2 lane inputs");
+            let c = if *anchor { &ctx.anchor_cfg } else { ctx.cfg };
+            let (l, v) = il_generator_loss_part(p, bt, pred, c, ctx.drop, samples.clone());
+            (l, PartValue::Il(v))
+        }
+        Part::Ppo(range) => {
+            let (bt, _) = lane.inputs.as_ref().expect("stage-2 lane inputs");
+            let exp = ctx.exp.expect("PPO experience");
+            let (l, v) = ppo_loss(p, bt, exp, ctx.cfg, range.clone(), ctx.frozen);
+            (l, PartValue::Ppo(v))
+        }
+    })
+}
+
+/// Per part (in `parts` order): its total and values; and the sum of all parts' gradients.
+type PartsOut = (GradientsParams, Vec<(f32, PartValue)>);
+
+/// Backpropagates `parts`, part `i` on lane `i % lanes.len()`, the lanes on two rayon threads
+/// (one thread runs them one after the other). Each part draws its dropout masks from its own
+/// stream (`seeds[i]`) and each lane sums its parts' gradients in part order before lane 1's sum
+/// is added to lane 0's, so the gradients do not depend on the thread count. Only one part's
+/// graph per lane is alive at a time (peak memory).
+fn run_parts(parts: &[Part], lanes: &[Lane], seeds: &[u64], ctx: &StepCtx<'_>) -> Result<PartsOut> {
+    type LaneOut = Result<(GradientsAccumulator<Planner>, Vec<(usize, f32, PartValue)>)>;
+    let n = lanes.len();
+    let run_lane = |k: usize| -> LaneOut {
+        let lane = &lanes[k];
+        let mut acc = GradientsAccumulator::<Planner>::new();
+        let mut out = Vec::new();
+        for i in (k..parts.len()).step_by(n) {
+            let (v, pv) = crate::model::layers::with_mask_stream(seeds[i], || -> Result<_> {
+                let (loss, pv) = part_loss(&parts[i], lane, ctx)?;
+                let v = scalar(loss.clone());
+                let g = GradientsParams::from_grads(loss.backward(), &lane.planner);
+                acc.accumulate(&lane.planner, g);
+                Ok((v, pv))
+            })?;
+            out.push((i, v, pv));
+        }
+        Ok((acc, out))
+    };
+    let (a, b) = if n >= 2 {
+        rayon::join(|| run_lane(0), || run_lane(1))
+    } else {
+        (run_lane(0), Ok((GradientsAccumulator::new(), vec![])))
+    };
+    let (mut acc, mut out) = a?;
+    let (mut acc_b, out_b) = b?;
+    if !out_b.is_empty() {
+        acc.accumulate(&lanes[0].planner, acc_b.grads());
+    }
+    out.extend(out_b);
+    out.sort_by_key(|(i, _, _)| *i);
+    Ok((
+        acc.grads(),
+        out.into_iter().map(|(_, v, p)| (v, p)).collect(),
+    ))
+}
+
+/// Two halves of `0..b` when `split` (and `b` >= 2), else `0..b` whole: the transition
+/// stage's parts.
+fn halves(b: usize, split: bool) -> Vec<std::ops::Range<usize>> {
+    if split && b >= 2 {
+        vec![0..b / 2, b / 2..b]
+    } else {
+        std::iter::once(0..b).collect()
+    }
 }
 
 /// One training step on the autodiff planner: its gradients, total loss and named loss values.
 ///
-/// The stage loss is a sum of parts (selector; IL generator, or PPO over chunks of the rollout's
-/// steps, see [`crate::rl::ppo_chunks`]), each backpropagated on its own with the gradients
-/// accumulated, so only one part's autodiff graph is alive at a time (peak memory). The sum of
-/// the gradients is the gradient of the sum, so the update is that of the whole loss.
+/// The stage loss is a sum of parts (the transition model on two halves of the batch; the
+/// selector; IL generator chunks, or PPO over chunks of the rollout's steps, see
+/// [`crate::rl::ppo_chunks`]), each backpropagated on its own with the gradients accumulated, so
+/// only one part's autodiff graph per lane is alive at a time (peak memory); on the `flex` CPU
+/// device the parts run on two lanes, one per core (see [`run_parts`]). The sum of the gradients
+/// is the gradient of the sum, so the update is that of the whole loss.
 #[allow(clippy::too_many_arguments)]
 fn step_grads(
     planner: &Planner,
@@ -146,12 +286,44 @@ fn step_grads(
     step: u64,
 ) -> Result<(GradientsParams, f32, LossValues)> {
     let d = Dims::from_config(&cfg.features);
-    let bt = BatchTensors::from_batch(batch, &d, dev_ad)?;
-    let mut acc = GradientsAccumulator::<Planner>::new();
+    // Two lanes where they run on two cores (the CPU device); one on an accelerator.
+    let two = cfg.training.lanes >= 2 && dev.clone().without_autodiff() == Device::flex();
+    let lane_copy = || planner.clone().map(&mut Releaf);
+    let mut anchor_cfg = cfg.clone();
+    anchor_cfg.training.il_weight = cfg.training.rl_il_weight;
+    let mut ctx = StepCtx {
+        batch,
+        d,
+        dev_ad,
+        cfg,
+        anchor_cfg,
+        drop: &DropoutDraw::draw(cfg, 0, 0, &mut Rng::new(0), false),
+        exp: None,
+        frozen: None,
+        agent_count: 1.0,
+    };
     if cfg.training.stage == Stage::Transition {
-        let (loss, vals) = transition_loss(planner, &bt);
-        let total = backprop(&mut acc, planner, loss);
-        return Ok((acc.grads(), total, vals));
+        let ranges = halves(batch.size, two);
+        let parts: Vec<Part> = ranges.into_iter().map(Part::Transition).collect();
+        let seeds: Vec<u64> = parts
+            .iter()
+            .map(|_| crate::model::layers::part_seed())
+            .collect();
+        let count = batch.agents_future_mask.iter().filter(|&&v| v).count();
+        ctx.agent_count = count.max(1) as f32;
+        let mut lanes = vec![Lane {
+            planner: planner.clone(),
+            inputs: None,
+        }];
+        if two && parts.len() > 1 {
+            lanes.push(Lane {
+                planner: lane_copy(),
+                inputs: None,
+            });
+        }
+        let (grads, out) = run_parts(&parts, &lanes, &seeds, &ctx)?;
+        let total: f32 = out.iter().map(|(v, _)| v).sum();
+        return Ok((grads, total, vec![("transition_l1", total)]));
     }
     let drop = DropoutDraw::draw(cfg, batch.size, d.l, rng, true);
     let bt_plain = BatchTensors::from_batch(batch, &d, dev)?;
@@ -159,26 +331,27 @@ fn step_grads(
     // Critic warm-up: the first PPO steps train the value head alone. Nothing else may build
     // an autodiff graph then: a graph that never meets `backward` is never freed.
     let warmup = cfg.training.stage == Stage::Rl && step < cfg.ppo.value_warmup_steps;
-    let (mut total, mut vals) = if warmup {
-        (0.0, vec![])
-    } else {
-        let (sel, vals) = selector_loss(planner, &bt, cfg, &drop);
-        (backprop(&mut acc, planner, sel), vals)
-    };
+    let mut parts = Vec::new();
+    if !warmup {
+        parts.push(Part::Selector);
+    }
+    let exp;
+    let inner;
     if cfg.training.stage == Stage::Il {
-        let mut l1 = 0.0f32;
-        for samples in il_chunks(batch.size, cfg.model.d_model) {
-            let (gen_, v) = il_generator_loss_part(planner, &bt, &pred_ad, cfg, &drop, samples);
-            total += backprop(&mut acc, planner, gen_);
-            l1 += v;
-        }
-        vals.push(("generator_l1", l1));
+        parts.extend(
+            il_chunks(batch.size, cfg.model.d_model)
+                .into_iter()
+                .map(|samples| Part::Il {
+                    samples,
+                    anchor: false,
+                }),
+        );
     } else {
         let pred_plain = Tensor::from_data(
             burn::tensor::TensorData::new(pred_host.clone(), pred_ad.dims()),
             dev,
         );
-        let exp = collect(
+        exp = collect(
             old,
             &bt_plain,
             batch,
@@ -189,29 +362,81 @@ fn step_grads(
             rng,
             drivable,
         );
-        let mut parts = [0.0f32; 3];
-        let inner = warmup.then(|| planner.valid());
-        let frozen = inner.as_ref().map(|p| (p, &bt_plain));
-        for range in ppo_chunks(batch.size, exp.views.len(), cfg.model.d_model) {
-            let (loss, p) = ppo_loss(planner, &bt, &exp, cfg, range, frozen);
-            total += backprop(&mut acc, planner, loss);
-            parts.iter_mut().zip(p).for_each(|(a, v)| *a += v);
-        }
-        vals.extend(ppo_values(parts, &exp));
+        ctx.exp = Some(&exp);
+        inner = warmup.then(|| planner.valid());
+        ctx.frozen = inner.as_ref().map(|p| (p, &bt_plain));
+        parts.extend(
+            ppo_chunks(batch.size, exp.views.len(), cfg.model.d_model)
+                .into_iter()
+                .map(Part::Ppo),
+        );
         if !warmup && cfg.training.rl_il_weight > 0.0 {
             // The IL anchor: the expert's L1 loss on the positive mode beside PPO.
-            let mut c = cfg.clone();
-            c.training.il_weight = cfg.training.rl_il_weight;
-            let mut l1 = 0.0f32;
-            for samples in il_chunks(batch.size, cfg.model.d_model) {
-                let (gen_, v) = il_generator_loss_part(planner, &bt, &pred_ad, &c, &drop, samples);
-                total += backprop(&mut acc, planner, gen_);
-                l1 += v;
-            }
-            vals.push(("generator_l1", l1));
+            parts.extend(
+                il_chunks(batch.size, cfg.model.d_model)
+                    .into_iter()
+                    .map(|samples| Part::Il {
+                        samples,
+                        anchor: true,
+                    }),
+            );
         }
     }
-    Ok((acc.grads(), total, vals))
+    ctx.drop = &drop;
+    let seeds: Vec<u64> = parts
+        .iter()
+        .map(|_| crate::model::layers::part_seed())
+        .collect();
+    let inputs = |dev_ad: &Device| -> Result<(BatchTensors, Tensor<4>)> {
+        let bt = BatchTensors::from_batch(batch, &d, dev_ad)?;
+        let pred = Tensor::from_data(
+            burn::tensor::TensorData::new(pred_host.clone(), pred_ad.dims()),
+            dev_ad,
+        );
+        Ok((bt, pred))
+    };
+    let mut lanes = vec![Lane {
+        planner: planner.clone(),
+        inputs: Some(inputs(dev_ad)?),
+    }];
+    if two && parts.len() > 1 {
+        lanes.push(Lane {
+            planner: lane_copy(),
+            inputs: Some(inputs(dev_ad)?),
+        });
+    }
+    let (grads, out) = run_parts(&parts, &lanes, &seeds, &ctx)?;
+    let mut total = 0.0f32;
+    let mut vals = LossValues::new();
+    let (mut il, mut anchor, mut ppo) = (None::<f32>, None::<f32>, None::<crate::rl::PpoParts>);
+    for (part, (v, pv)) in parts.iter().zip(out) {
+        total += v;
+        match pv {
+            PartValue::Named(n) => vals.extend(n),
+            PartValue::Il(x) => {
+                let slot = if matches!(part, Part::Il { anchor: true, .. }) {
+                    &mut anchor
+                } else {
+                    &mut il
+                };
+                *slot = Some(slot.unwrap_or(0.0) + x);
+            }
+            PartValue::Ppo(p) => {
+                let acc = ppo.get_or_insert([0.0; 3]);
+                acc.iter_mut().zip(p).for_each(|(a, v)| *a += v);
+            }
+        }
+    }
+    if let Some(l1) = il {
+        vals.push(("generator_l1", l1));
+    }
+    if let (Some(p), Some(exp)) = (ppo, ctx.exp) {
+        vals.extend(ppo_values(p, exp));
+    }
+    if let Some(l1) = anchor {
+        vals.push(("generator_l1", l1));
+    }
+    Ok((grads, total, vals))
 }
 
 /// Validation loss of the stage (no dropout, means for the generator).

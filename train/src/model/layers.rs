@@ -7,6 +7,7 @@
 //! carp's own seeded generator; on other devices burn's device-side random stays (a host mask
 //! would cross the bus). With dropout off, or outside autodiff, the output equals burn's.
 
+use std::cell::RefCell;
 use std::sync::Mutex;
 
 use burn::nn::Dropout;
@@ -30,6 +31,41 @@ pub fn seed(dev: &Device, seed: u64) {
     *MASKS.lock().unwrap_or_else(|e| e.into_inner()) = Some(Rng::new(seed ^ 0x6d61_736b));
 }
 
+thread_local! {
+    /// The mask stream of the loss part this thread is building (see [`with_mask_stream`]).
+    static PART_MASKS: RefCell<Option<Rng>> = const { RefCell::new(None) };
+}
+
+/// A seed for a loss part's own mask stream, the next draw of the step's generator (seeded with
+/// [`seed`]), so the parts' streams follow from the step's seed alone.
+pub fn part_seed() -> u64 {
+    let mut guard = MASKS.lock().unwrap_or_else(|e| e.into_inner());
+    guard.get_or_insert_with(|| Rng::new(0)).next_u64()
+}
+
+/// Runs `f` with the `flex` dropout masks drawn from a stream of their own, seeded with `seed`:
+/// the loss parts of a step may then be built on two threads in any interleaving and still draw
+/// the same masks. Nests (a part run inside another thread's wait restores the outer stream).
+pub fn with_mask_stream<R>(seed: u64, f: impl FnOnce() -> R) -> R {
+    let prev = PART_MASKS.with(|m| m.borrow_mut().replace(Rng::new(seed)));
+    let out = f();
+    PART_MASKS.with(|m| *m.borrow_mut() = prev);
+    out
+}
+
+/// Fills `v` with `n` scaled keep-mask values from `rng` (keep when a 32-bit draw falls below
+/// `threshold`, two draws per 64 random bits).
+fn fill_mask(rng: &mut Rng, v: &mut Vec<f32>, n: usize, threshold: u64, scale: f32) {
+    while v.len() < n {
+        let bits = rng.next_u64();
+        for half in [bits & 0xffff_ffff, bits >> 32] {
+            if v.len() < n {
+                v.push(if half < threshold { scale } else { 0.0 });
+            }
+        }
+    }
+}
+
 /// A scaled keep-mask shaped as `x`: each element `1 / keep` with probability `keep`, else 0, so
 /// dropout is one multiply in the autodiff graph (`x * (m / keep)` equals `(x * m) / keep` bit
 /// for bit, values and gradients, with `m` in {0, 1}).
@@ -46,17 +82,16 @@ fn keep_mask<const D: usize>(x: &Tensor<D>, keep: f64) -> Tensor<D> {
     // Keep when a 32-bit draw falls below keep * 2^32 (two draws per 64 random bits).
     let threshold = (keep * 4_294_967_296.0) as u64;
     let mut v = Vec::with_capacity(n);
-    {
+    let in_part = PART_MASKS.with(|m| {
+        m.borrow_mut()
+            .as_mut()
+            .map(|rng| fill_mask(rng, &mut v, n, threshold, scale))
+            .is_some()
+    });
+    if !in_part {
         let mut guard = MASKS.lock().unwrap_or_else(|e| e.into_inner());
         let rng = guard.get_or_insert_with(|| Rng::new(0));
-        while v.len() < n {
-            let bits = rng.next_u64();
-            for half in [bits & 0xffff_ffff, bits >> 32] {
-                if v.len() < n {
-                    v.push(if half < threshold { scale } else { 0.0 });
-                }
-            }
-        }
+        fill_mask(rng, &mut v, n, threshold, scale);
     }
     Tensor::from_data(TensorData::new(v, shape), &dev)
 }

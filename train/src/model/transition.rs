@@ -103,6 +103,13 @@ impl TransitionModel {
     /// heading error wrapped to [-pi, pi] (oncoming traffic sits at heading +-pi in the anchor
     /// frame, where an unwrapped difference of a prediction at +pi and a log at -pi is 2 pi).
     pub fn loss(&self, pred: Tensor<4>, bt: &BatchTensors) -> Tensor<1> {
+        let count = bt.agents_future_valid.clone().sum().clamp_min(1.0);
+        self.loss_sum(pred, bt) / count
+    }
+
+    /// The numerator of [`Self::loss`]: the L1 summed over valid (agent, step), so the sums of
+    /// a partition of the batch, each divided by the whole batch's count, add up to the loss.
+    pub fn loss_sum(&self, pred: Tensor<4>, bt: &BatchTensors) -> Tensor<1> {
         let [b, n, t, _] = pred.dims();
         let valid = bt.agents_future_valid.clone();
         let diff = pred - bt.agents_future.clone();
@@ -114,8 +121,7 @@ impl TransitionModel {
             .squeeze_dim(3);
         let dh = diff.slice([0..b, 0..n, 0..t, 2..3]);
         let wrapped: Tensor<3> = dh.clone().sin().atan2(dh.cos()).abs().squeeze_dim(3);
-        let count = valid.clone().sum().clamp_min(1.0);
-        ((xy + wrapped) * valid).sum() / count
+        ((xy + wrapped) * valid).sum()
     }
 }
 
