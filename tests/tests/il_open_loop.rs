@@ -89,6 +89,8 @@ fn config(stage: Stage, features: &FeatureConfig) -> TrainConfig {
     c.training.lr = 1e-3;
     c.training.epochs = 1000;
     c.training.checkpoint_every = 0;
+    // Both cores (the step's loss parts on two lanes, as the CPU recipe's configs).
+    c.training.lanes = 2;
     c
 }
 
@@ -263,7 +265,7 @@ fn transition_model_and_il_generator_beat_constant_velocity_on_their_training_lo
 /// velocity. At 200 IL steps the selector only learned the most frequent mode (top-1 0.694 =
 /// the majority baseline) and the planner lost (3.31 m against 2.73 m); at 600 steps it won by
 /// 3 % (2.64 m); at 1000 steps (IL_STEPS) it picks 2.43 m, top mode 1.46 m, selector top-1 0.825
-/// (measured 2026-12-20, 2-core CPU).
+/// (measured 2026-12-20, 2-core CPU, one lane; on two lanes 2.11 m, top mode 1.44 m, 2026-12-24).
 #[test]
 fn il_planner_beats_constant_velocity_on_its_training_log() {
     let f = trained_figures();

@@ -65,6 +65,10 @@ pub struct ModelConfig {
     pub log_std_max: f64,
 }
 
+fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
+}
+
 fn is_zero(n: &usize) -> bool {
     *n == 0
 }
@@ -148,6 +152,12 @@ pub struct TrainingConfig {
     /// them one after another (the default: the paper-size config's memory). The result does not
     /// depend on the thread count, but does on this.
     pub lanes: usize,
+    /// Weight of the transition stage's overlap term beside its L1: how deep the predicted
+    /// agents run into the logged expert's box ([`crate::model::transition::expert_overlap_sum`],
+    /// zero at the logged futures). 0 = the paper's L1 alone (not written then, so older
+    /// configs keep their hash).
+    #[serde(skip_serializing_if = "is_zero_f64")]
+    pub transition_overlap_weight: f64,
 }
 
 impl Default for TrainingConfig {
@@ -174,6 +184,7 @@ impl Default for TrainingConfig {
             side_task_weight: 1.0,
             grad_clip_norm: 0.0,
             lanes: 1,
+            transition_overlap_weight: 0.0,
         }
     }
 }
@@ -416,6 +427,10 @@ impl TrainConfig {
             ("training.selector_weight", t.selector_weight),
             ("training.il_weight", t.il_weight),
             ("training.rl_il_weight", t.rl_il_weight),
+            (
+                "training.transition_overlap_weight",
+                t.transition_overlap_weight,
+            ),
             ("training.side_task_weight", t.side_task_weight),
             ("ppo.clip", p.clip),
             ("ppo.value_weight", p.value_weight),
@@ -533,11 +548,29 @@ mod tests {
         let e = TrainConfig::from_yaml("training:\n  lanes: 3\n", "c").unwrap_err();
         assert!(e.to_string().contains("training.lanes"), "{e}");
         assert!(TrainConfig::from_yaml("training:\n  lanes: 1\n", "c").is_ok());
+        let e = TrainConfig::from_yaml("training:\n  transition_overlap_weight: -1.0\n", "c")
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("training.transition_overlap_weight"),
+            "{e}"
+        );
         let e = TrainConfig::from_yaml("ablation:\n  plan_max_accel: -2.0\n", "c").unwrap_err();
         assert!(e.to_string().contains("ablation.plan_max_accel"), "{e}");
         // A run folder's config.yaml written before the key existed still loads (default 2.0).
         let old = TrainConfig::from_yaml("ablation:\n  rule_ttc: true\n", "c").unwrap();
         assert_eq!(old.ablation.plan_max_accel, 2.0);
+    }
+
+    #[test]
+    fn an_unset_overlap_weight_is_not_written_and_keeps_the_hash() {
+        let mut c = TrainConfig::default();
+        assert!(!c.to_yaml().contains("transition_overlap_weight"));
+        let before = c.hash_hex();
+        c.training.transition_overlap_weight = 10.0;
+        assert!(c.to_yaml().contains("transition_overlap_weight: 10.0"));
+        assert_ne!(c.hash_hex(), before);
+        let back = TrainConfig::from_yaml(&c.to_yaml(), "c").unwrap();
+        assert_eq!(back.training.transition_overlap_weight, 10.0);
     }
 
     #[test]

@@ -78,6 +78,9 @@ pub fn ego_box(pose: Pose, length: f32, width: f32) -> OrientedBox {
     }
 }
 
+/// The ego's length and width where the cache has none (the devkit's Pacifica).
+pub const DEFAULT_EGO_SIZE: (f32, f32) = (5.176, 2.297);
+
 /// Ego length and width from the last history frame (devkit Pacifica defaults when absent).
 pub fn ego_size(batch: &Batch, b: usize, h1: usize) -> (f32, f32) {
     let o = (b * h1 + h1 - 1) * D_A;
@@ -85,7 +88,7 @@ pub fn ego_size(batch: &Batch, b: usize, h1: usize) -> (f32, f32) {
     if l > 0.0 && w > 0.0 {
         (l, w)
     } else {
-        (5.176, 2.297)
+        DEFAULT_EGO_SIZE
     }
 }
 

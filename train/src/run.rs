@@ -20,6 +20,7 @@ use crate::il::{
 };
 use crate::metrics::{MetricRecord, MetricsLog};
 use crate::model::Planner;
+use crate::model::transition::expert_overlap_sum;
 use crate::rewards::DrivableFn;
 use crate::rl::{collect, ppo_chunks, ppo_loss, ppo_values};
 use crate::rng::Rng;
@@ -186,9 +187,20 @@ fn part_loss(part: &Part, lane: &Lane, ctx: &StepCtx<'_>) -> Result<(Tensor<1>, 
         Part::Transition(r) => {
             let bt = BatchTensors::from_batch(&ctx.batch.samples(r.clone()), &ctx.d, ctx.dev_ad)?;
             let pred = p.transition.forward(&bt);
-            let l = p.transition.loss_sum(pred, &bt).div_scalar(ctx.agent_count);
-            let v = scalar(l.clone());
-            (l, PartValue::Named(vec![("transition_l1", v)]))
+            let w = ctx.cfg.training.transition_overlap_weight;
+            let l1 = p
+                .transition
+                .loss_sum(pred.clone(), &bt)
+                .div_scalar(ctx.agent_count);
+            let mut values = vec![("transition_l1", scalar(l1.clone()))];
+            let l = if w > 0.0 {
+                let o = expert_overlap_sum(pred, &bt).div_scalar(ctx.agent_count);
+                values.push(("transition_overlap", scalar(o.clone())));
+                l1 + o.mul_scalar(w)
+            } else {
+                l1
+            };
+            (l, PartValue::Named(values))
         }
         Part::Selector => {
             let (bt, _) = lane.inputs.as_ref().expect("stage-2 lane inputs");
@@ -323,7 +335,18 @@ fn step_grads(
         }
         let (grads, out) = run_parts(&parts, &lanes, &seeds, &ctx)?;
         let total: f32 = out.iter().map(|(v, _)| v).sum();
-        return Ok((grads, total, vec![("transition_l1", total)]));
+        let mut values: LossValues = Vec::new();
+        for (_, pv) in &out {
+            if let PartValue::Named(named) = pv {
+                for &(k, v) in named {
+                    match values.iter_mut().find(|(name, _)| *name == k) {
+                        Some((_, sum)) => *sum += v,
+                        None => values.push((k, v)),
+                    }
+                }
+            }
+        }
+        return Ok((grads, total, values));
     }
     let drop = DropoutDraw::draw(cfg, batch.size, d.l, rng, true);
     let bt_plain = BatchTensors::from_batch(batch, &d, dev)?;

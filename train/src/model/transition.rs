@@ -125,10 +125,82 @@ impl TransitionModel {
     }
 }
 
+/// How deep the predicted agents run into the logged expert: the penetration depth (metres) of
+/// each present agent's predicted box into the expert's box at each valid future step, summed.
+///
+/// The depth of two rectangles is the smallest overlap of their projections over the four
+/// separating axes (both boxes' length and width axes), positive only when they overlap, the
+/// test `carp eval open-loop` counts "expert overlaps predicted" with. Logged futures never
+/// overlap the expert, so as a loss term (`training.transition_overlap_weight`) it is zero at
+/// the target and only pushes predictions that run into the ego out of it: the transition
+/// model's phantom collisions, which the RL reward and the rule selector's safety gate see
+/// (`docs/planner-diagnostics.md`). Not in the paper.
+pub fn expert_overlap_sum(pred: Tensor<4>, bt: &BatchTensors) -> Tensor<1> {
+    let [b, n, t, _] = pred.dims();
+    let h1 = bt.agents.dims()[2];
+    let da = bt.agents.dims()[3];
+    // Agents' half extents and presence at the present frame: [B, N, 1].
+    let last = bt.agents.clone().slice([0..b, 0..n, h1 - 1..h1, 0..da]);
+    let half = |i: usize| {
+        last.clone()
+            .slice([0..b, 0..n, 0..1, i..i + 1])
+            .reshape([b, n, 1])
+            .clamp_min(0.1)
+            * 0.5
+    };
+    let (al, aw) = (half(6), half(7));
+    let present = bt
+        .agents_valid
+        .clone()
+        .slice([0..b, 0..n, h1 - 1..h1])
+        .reshape([b, n, 1]);
+    // The ego's half extents ([`crate::rewards::ego_size`]'s fallback where unset): [B, 1, 1].
+    let ego = bt.ego_history.clone().slice([0..b, h1 - 1..h1, 6..8]);
+    let (el, ew) = (
+        ego.clone().slice([0..b, 0..1, 0..1]),
+        ego.slice([0..b, 0..1, 1..2]),
+    );
+    let unset = el.clone().min_pair(ew.clone()).lower_equal_elem(0.0);
+    let (default_l, default_w) = crate::rewards::DEFAULT_EGO_SIZE;
+    let le = el.mask_fill(unset.clone(), default_l) * 0.5;
+    let we = ew.mask_fill(unset, default_w) * 0.5;
+    // The expert's box centre (rear axle + offset along the heading) and axes: [B, 1, T].
+    let ef = bt.ego_future.clone();
+    let ech = |i: usize| ef.clone().slice([0..b, 0..t, i..i + 1]).reshape([b, 1, t]);
+    let eh = ech(2);
+    let (ce, se) = (eh.clone().cos(), eh.sin());
+    let r = crate::rewards::REAR_AXLE_TO_CENTER;
+    let cx = ech(0) + ce.clone() * r;
+    let cy = ech(1) + se.clone() * r;
+    // The agents' predicted centres and axes: [B, N, T].
+    let pch = |i: usize| {
+        pred.clone()
+            .slice([0..b, 0..n, 0..t, i..i + 1])
+            .reshape([b, n, t])
+    };
+    let ph = pch(2);
+    let (ca, sa) = (ph.clone().cos(), ph.sin());
+    let dx = pch(0) - cx;
+    let dy = pch(1) - cy;
+    // |cos| and |sin| of the heading difference.
+    let c = (ce.clone() * ca.clone() + se.clone() * sa.clone()).abs();
+    let s = (ce.clone() * sa.clone() - se.clone() * ca.clone()).abs();
+    let along = |u: Tensor<3>, v: Tensor<3>| (dx.clone() * u + dy.clone() * v).abs();
+    let o1 = le.clone() + al.clone() * c.clone() + aw.clone() * s.clone()
+        - along(ce.clone(), se.clone());
+    let o2 = we.clone() + al.clone() * s.clone() + aw.clone() * c.clone() - along(se.neg(), ce);
+    let o3 = le.clone() * c.clone() + we.clone() * s.clone() + al - along(ca.clone(), sa.clone());
+    let o4 = le * s + we * c + aw - along(sa.neg(), ca);
+    let depth = o1.min_pair(o2).min_pair(o3).min_pair(o4).clamp_min(0.0);
+    let valid = present * bt.ego_future_valid.clone().reshape([b, 1, t]);
+    (depth * valid).sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::diagnostics::constant_velocity_agents;
+    use crate::tensors::scalar;
     use crate::testkit;
     use burn::module::Param;
     use burn::nn::Initializer;
@@ -299,5 +371,165 @@ mod tests {
         for (g, c) in pred.iter().zip(&cv) {
             assert!((g - c).abs() < 1e-4, "{g} vs constant velocity {c}");
         }
+    }
+
+    /// One sample's batch on the device with one agent (slot 0, `length` x `width`) present,
+    /// the expert `ego_len` x `ego_wid` at rear-axle pose `ego` at every future step (all
+    /// valid), and the agent predicted at `agent` at every step.
+    fn overlap_case(
+        ego: (f32, f32, f32),
+        (ego_len, ego_wid): (f32, f32),
+        agent: (f32, f32, f32),
+        (length, width): (f32, f32),
+    ) -> (Tensor<4>, BatchTensors, Dims) {
+        overlap_case_on(
+            ego,
+            (ego_len, ego_wid),
+            agent,
+            (length, width),
+            &Device::flex(),
+        )
+    }
+
+    fn overlap_case_on(
+        ego: (f32, f32, f32),
+        (ego_len, ego_wid): (f32, f32),
+        agent: (f32, f32, f32),
+        (length, width): (f32, f32),
+        dev: &Device,
+    ) -> (Tensor<4>, BatchTensors, Dims) {
+        let f = testkit::tiny_features();
+        let d = Dims::from_config(&f);
+        let dev = dev.clone();
+        let batch = testkit::synthetic_batch(&f, 1, 3);
+        let mut bt = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        let da = carp_cache::batch::D_A;
+        let mut eh = vec![0.0f32; d.h1 * da];
+        eh[(d.h1 - 1) * da + 6] = ego_len;
+        eh[(d.h1 - 1) * da + 7] = ego_wid;
+        bt.ego_history = Tensor::from_data(TensorData::new(eh, [1, d.h1, da]), &dev);
+        let ef: Vec<f32> = (0..d.t).flat_map(|_| [ego.0, ego.1, ego.2]).collect();
+        bt.ego_future = Tensor::from_data(TensorData::new(ef, [1, d.t, 3]), &dev);
+        bt.ego_future_valid = Tensor::ones([1, d.t], &dev);
+        let mut ag = vec![0.0f32; d.n * d.h1 * da];
+        ag[(d.h1 - 1) * da + 6] = length;
+        ag[(d.h1 - 1) * da + 7] = width;
+        bt.agents = Tensor::from_data(TensorData::new(ag, [1, d.n, d.h1, da]), &dev);
+        let mut valid = vec![0.0f32; d.n * d.h1];
+        valid[d.h1 - 1] = 1.0;
+        bt.agents_valid = Tensor::from_data(TensorData::new(valid, [1, d.n, d.h1]), &dev);
+        let p: Vec<f32> = (0..d.n * d.t)
+            .flat_map(|_| [agent.0, agent.1, agent.2])
+            .collect();
+        let pred = Tensor::from_data(TensorData::new(p, [1, d.n, d.t, 3]), &dev);
+        (pred, bt, d)
+    }
+
+    #[test]
+    fn expert_overlap_depth_by_hand() {
+        let r = crate::rewards::REAR_AXLE_TO_CENTER;
+        let depth = |agent, size| {
+            let (pred, bt, d) = overlap_case((0.0, 0.0, 0.0), (4.0, 2.0), agent, size);
+            scalar(expert_overlap_sum(pred, &bt)) / d.t as f32
+        };
+        // Same heading, centres 3 m apart along x: 2 + 2 - 3 = 1 m deep (lateral 1 + 1 - 0.5).
+        let got = depth((r + 3.0, 0.5, 0.0), (4.0, 2.0));
+        assert!((got - 1.0).abs() < 1e-5, "{got}");
+        // Crossing at 90 deg, 2.5 m ahead of the ego's centre: along the ego's length 2 + 1 - 2.5
+        // = 0.5, along the agent's width axis (world x) the same; the other two axes 3 m.
+        let got = depth((r + 2.5, 0.0, std::f32::consts::FRAC_PI_2), (4.0, 2.0));
+        assert!((got - 0.5).abs() < 1e-5, "{got}");
+        // Apart: 4.1 m between centres of two 4 m boxes in line, and side by side 2.2 m apart.
+        assert_eq!(depth((r + 4.1, 0.0, 0.0), (4.0, 2.0)), 0.0);
+        assert_eq!(depth((r, 2.2, 0.0), (4.0, 2.0)), 0.0);
+        // The ego's size unset in the cache: the Pacifica's (5.176 x 2.297), 3 m behind the
+        // centre of a 4 m agent: 2.588 + 2 - 3.
+        let (pred, bt, d) =
+            overlap_case((0.0, 0.0, 0.0), (0.0, 0.0), (r - 3.0, 0.0, 0.0), (4.0, 2.0));
+        let got = scalar(expert_overlap_sum(pred, &bt)) / d.t as f32;
+        assert!((got - 1.588).abs() < 1e-4, "{got}");
+    }
+
+    #[test]
+    fn expert_overlap_pushes_the_agent_out_of_the_ego() {
+        // 1 m deep along x (the lateral overlap is 1.5 m): d depth / d x = -1 at every step, so a
+        // gradient step moves the predicted agent forward, away from the ego; nothing laterally.
+        let r = crate::rewards::REAR_AXLE_TO_CENTER;
+        let dev = Device::flex().autodiff();
+        let (pred, bt, d) = overlap_case_on(
+            (0.0, 0.0, 0.0),
+            (4.0, 2.0),
+            (r + 3.0, 0.5, 0.0),
+            (4.0, 2.0),
+            &dev,
+        );
+        let pred = pred.require_grad();
+        let grads = expert_overlap_sum(pred.clone(), &bt).backward();
+        let g = crate::tensors::to_vec(pred.grad(&grads).expect("pred has a gradient"));
+        for k in 0..d.t {
+            assert!((g[k * 3] + 1.0).abs() < 1e-5, "step {k}: d/dx {}", g[k * 3]);
+            assert!(g[k * 3 + 1].abs() < 1e-5, "step {k}: d/dy {}", g[k * 3 + 1]);
+        }
+        // Agents in other slots (absent) get no gradient.
+        assert!(g[d.t * 3..].iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn expert_overlap_counts_present_agents_at_valid_steps_only() {
+        let r = crate::rewards::REAR_AXLE_TO_CENTER;
+        let dev = Device::flex();
+        let (pred, mut bt, d) =
+            overlap_case((0.0, 0.0, 0.0), (4.0, 2.0), (r + 3.0, 0.0, 0.0), (4.0, 2.0));
+        let all = scalar(expert_overlap_sum(pred.clone(), &bt));
+        assert!((all - d.t as f32).abs() < 1e-4, "{all}");
+        // Half the expert's steps invalid: half the sum.
+        let half: Vec<f32> = (0..d.t).map(|k| (k % 2) as f32).collect();
+        bt.ego_future_valid = Tensor::from_data(TensorData::new(half, [1, d.t]), &dev);
+        let got = scalar(expert_overlap_sum(pred.clone(), &bt));
+        assert!((got - (d.t / 2) as f32).abs() < 1e-4, "{got}");
+        // The agent absent at the present frame: nothing.
+        bt.agents_valid = Tensor::zeros([1, d.n, d.h1], &dev);
+        assert_eq!(scalar(expert_overlap_sum(pred, &bt)), 0.0);
+    }
+
+    #[test]
+    fn expert_overlap_is_positive_exactly_where_the_boxes_overlap() {
+        // A second method: the separating-axis test of carp-sim's boxes, which `carp eval
+        // open-loop` counts overlaps with, on random poses and sizes.
+        use carp_sim::geometry::f32::{OrientedBox, Pose};
+        let mut rng = crate::rng::Rng::new(11);
+        let (mut hits, mut misses) = (0, 0);
+        for case in 0..300 {
+            let ego = (
+                rng.range(-2.0, 2.0),
+                rng.range(-2.0, 2.0),
+                rng.range(-3.1, 3.1),
+            );
+            let es = (rng.range(3.0, 6.0), rng.range(1.5, 2.5));
+            let agent = (
+                rng.range(-6.0, 6.0),
+                rng.range(-6.0, 6.0),
+                rng.range(-3.1, 3.1),
+            );
+            let size = (rng.range(0.5, 6.0), rng.range(0.5, 2.5));
+            let (pred, bt, d) = overlap_case(ego, es, agent, size);
+            let depth = scalar(expert_overlap_sum(pred, &bt)) / d.t as f32;
+            let eb = crate::rewards::ego_box(Pose::new(ego.0, ego.1, ego.2), es.0, es.1);
+            let ab = OrientedBox {
+                pose: Pose::new(agent.0, agent.1, agent.2),
+                length: size.0,
+                width: size.1,
+            };
+            let overlaps = eb.overlaps(&ab);
+            if depth.abs() < 1e-4 && overlaps {
+                continue; // touching: both answers are right
+            }
+            assert_eq!(depth > 0.0, overlaps, "case {case}: depth {depth}");
+            if overlaps { hits += 1 } else { misses += 1 }
+        }
+        assert!(
+            hits > 30 && misses > 30,
+            "{hits} overlapping, {misses} apart"
+        );
     }
 }
