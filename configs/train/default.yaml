@@ -29,7 +29,7 @@ training:
   rl_il_weight: 0.0    # IL loss added to PPO in the RL stage (0 = PPO alone, the paper's text)
   side_task_weight: 1.0
   grad_clip_norm: 0.0  # per-parameter gradient norm clip, 0 = off (the paper names none)
-  lanes: 1  # CPU: 2 runs a step's loss parts on 2 threads (paper size: 1.1-1.2x, peak RSS 3.7-6 GiB vs 3)
+  lanes: 2  # CPU: the step's loss parts on both cores, chunks halved per lane (paper size 1.5-1.6x, peak RSS 1.9 GiB); wgpu: always 1
 ppo:
   gamma: 0.1
   gae_lambda: 0.9

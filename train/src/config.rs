@@ -146,11 +146,11 @@ pub struct TrainingConfig {
     /// Clip each parameter's gradient to this L2 norm before the AdamW step (0 = off, as the
     /// paper, which names none).
     pub grad_clip_norm: f64,
-    /// Lanes of a step on the CPU (`flex`) device, 1 or 2: with 2 the step's loss parts (and the
-    /// RL rollout's two halves) run on two threads, one per core (~1.2-1.4x at the small size),
-    /// holding two parts' graphs at once (paper size: peak RSS ~3.7 instead of ~3.0 GiB); 1 runs
-    /// them one after another (the default: the paper-size config's memory). The result does not
-    /// depend on the thread count, but does on this.
+    /// Lanes of a step on the CPU (`flex`) device, 1 or 2: with 2 (the default) the step's loss
+    /// parts (and the RL rollout's two halves) run on two threads, one per core (1.3-1.6x), each
+    /// lane with half the sample chunks of one lane so two graphs alive at once cost the memory
+    /// of one; 1 runs them one after another. Accelerators always run one lane. The result does
+    /// not depend on the thread count, but does on this.
     pub lanes: usize,
     /// Weight of the transition stage's overlap term beside its L1: how deep the predicted
     /// agents run into the logged expert's box ([`crate::model::transition::expert_overlap_sum`],
@@ -183,7 +183,7 @@ impl Default for TrainingConfig {
             rl_il_weight: 0.0,
             side_task_weight: 1.0,
             grad_clip_norm: 0.0,
-            lanes: 1,
+            lanes: 2,
             transition_overlap_weight: 0.0,
         }
     }

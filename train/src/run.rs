@@ -16,7 +16,7 @@ use crate::config::{Stage, TrainConfig};
 use crate::error::{Result, TrainError};
 use crate::il::{
     DropoutDraw, LossValues, frozen_predictions, il_chunks, il_generator_loss,
-    il_generator_loss_part, selector_loss, transition_loss,
+    il_generator_loss_part, selector_chunks, selector_loss, selector_loss_part, transition_loss,
 };
 use crate::metrics::{MetricRecord, MetricsLog};
 use crate::model::Planner;
@@ -123,8 +123,8 @@ pub fn autodiff_device(dev: &Device) -> Device {
 enum Part {
     /// The transition model's L1 on these samples (normalised by the whole batch's count).
     Transition(std::ops::Range<usize>),
-    /// The selector's loss on the whole batch.
-    Selector,
+    /// The selector's loss on these samples (normalised by the whole batch's counts).
+    Selector(std::ops::Range<usize>),
     /// The IL generator loss on these samples; `anchor`: at the RL stage's IL-anchor weight.
     Il {
         samples: std::ops::Range<usize>,
@@ -202,9 +202,9 @@ fn part_loss(part: &Part, lane: &Lane, ctx: &StepCtx<'_>) -> Result<(Tensor<1>, 
             };
             (l, PartValue::Named(values))
         }
-        Part::Selector => {
+        Part::Selector(samples) => {
             let (bt, _) = lane.inputs.as_ref().expect("stage-2 lane inputs");
-            let (l, v) = selector_loss(p, bt, ctx.cfg, ctx.drop);
+            let (l, v) = selector_loss_part(p, bt, ctx.cfg, ctx.drop, samples.clone());
             (l, PartValue::Named(v))
         }
         Part::Il { samples, anchor } => {
@@ -267,6 +267,17 @@ fn run_parts(parts: &[Part], lanes: &[Lane], seeds: &[u64], ctx: &StepCtx<'_>) -
     ))
 }
 
+/// Adds each named value of `more` to the same-named one of `values` (appended when new): the
+/// parts of one loss term report its shares.
+fn add_values(values: &mut LossValues, more: LossValues) {
+    for (k, v) in more {
+        match values.iter_mut().find(|(name, _)| *name == k) {
+            Some((_, sum)) => *sum += v,
+            None => values.push((k, v)),
+        }
+    }
+}
+
 /// Two halves of `0..b` when `split` (and `b` >= 2), else `0..b` whole: the transition
 /// stage's parts.
 fn halves(b: usize, split: bool) -> Vec<std::ops::Range<usize>> {
@@ -300,6 +311,7 @@ fn step_grads(
     let d = Dims::from_config(&cfg.features);
     // Two lanes where they run on two cores (the CPU device); one on an accelerator.
     let two = cfg.training.lanes >= 2 && dev.clone().without_autodiff() == Device::flex();
+    let nlanes = if two { 2 } else { 1 };
     let lane_copy = || planner.clone().map(&mut Releaf);
     let mut anchor_cfg = cfg.clone();
     anchor_cfg.training.il_weight = cfg.training.rl_il_weight;
@@ -336,14 +348,9 @@ fn step_grads(
         let (grads, out) = run_parts(&parts, &lanes, &seeds, &ctx)?;
         let total: f32 = out.iter().map(|(v, _)| v).sum();
         let mut values: LossValues = Vec::new();
-        for (_, pv) in &out {
+        for (_, pv) in out {
             if let PartValue::Named(named) = pv {
-                for &(k, v) in named {
-                    match values.iter_mut().find(|(name, _)| *name == k) {
-                        Some((_, sum)) => *sum += v,
-                        None => values.push((k, v)),
-                    }
-                }
+                add_values(&mut values, named);
             }
         }
         return Ok((grads, total, values));
@@ -356,13 +363,19 @@ fn step_grads(
     let warmup = cfg.training.stage == Stage::Rl && step < cfg.ppo.value_warmup_steps;
     let mut parts = Vec::new();
     if !warmup {
-        parts.push(Part::Selector);
+        // In sample chunks like the IL rollouts: the s_0 encoding of a whole batch is the
+        // biggest graph of the step (2.6 GiB at D = 256, batch 64).
+        parts.extend(
+            selector_chunks(batch.size, cfg.model.d_model, nlanes)
+                .into_iter()
+                .map(Part::Selector),
+        );
     }
     let exp;
     let inner;
     if cfg.training.stage == Stage::Il {
         parts.extend(
-            il_chunks(batch.size, cfg.model.d_model)
+            il_chunks(batch.size, cfg.model.d_model, nlanes)
                 .into_iter()
                 .map(|samples| Part::Il {
                     samples,
@@ -396,7 +409,7 @@ fn step_grads(
         if !warmup && cfg.training.rl_il_weight > 0.0 {
             // The IL anchor: the expert's L1 loss on the positive mode beside PPO.
             parts.extend(
-                il_chunks(batch.size, cfg.model.d_model)
+                il_chunks(batch.size, cfg.model.d_model, nlanes)
                     .into_iter()
                     .map(|samples| Part::Il {
                         samples,
@@ -435,7 +448,7 @@ fn step_grads(
     for (part, (v, pv)) in parts.iter().zip(out) {
         total += v;
         match pv {
-            PartValue::Named(n) => vals.extend(n),
+            PartValue::Named(n) => add_values(&mut vals, n),
             PartValue::Il(x) => {
                 let slot = if matches!(part, Part::Il { anchor: true, .. }) {
                     &mut anchor

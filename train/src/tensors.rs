@@ -243,6 +243,38 @@ impl BatchTensors {
             mode_lon: batch.mode_lon.clone(),
         })
     }
+
+    /// The samples `r` of the batch (every tensor narrowed along its batch dimension), so a loss
+    /// over a partition of the samples can be computed chunk by chunk (peak memory).
+    pub fn narrow(&self, r: std::ops::Range<usize>) -> Self {
+        let (s, n) = (r.start, r.len());
+        fn nw<const D: usize>(t: &Tensor<D>, s: usize, n: usize) -> Tensor<D> {
+            t.clone().narrow(0, s, n)
+        }
+        Self {
+            size: n,
+            ego_history: nw(&self.ego_history, s, n),
+            ego_history_valid: nw(&self.ego_history_valid, s, n),
+            ego_future: nw(&self.ego_future, s, n),
+            ego_future_valid: nw(&self.ego_future_valid, s, n),
+            agents: nw(&self.agents, s, n),
+            agents_valid: nw(&self.agents_valid, s, n),
+            agents_future: nw(&self.agents_future, s, n),
+            agents_future_valid: nw(&self.agents_future_valid, s, n),
+            static_objects: nw(&self.static_objects, s, n),
+            static_valid: nw(&self.static_valid, s, n),
+            lanes: nw(&self.lanes, s, n),
+            lanes_point_valid: nw(&self.lanes_point_valid, s, n),
+            polygons: nw(&self.polygons, s, n),
+            polygons_point_valid: nw(&self.polygons_point_valid, s, n),
+            routes: nw(&self.routes, s, n),
+            routes_point_valid: nw(&self.routes_point_valid, s, n),
+            routes_valid: nw(&self.routes_valid, s, n),
+            mode: self.mode[r.clone()].to_vec(),
+            mode_lat: self.mode_lat[r.clone()].to_vec(),
+            mode_lon: self.mode_lon[r].to_vec(),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -273,5 +305,45 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("`agents`") && e.contains("N=4"), "{e}");
+    }
+
+    /// Narrowing the uploaded batch to samples 1..3 gives the upload of those samples alone.
+    #[test]
+    fn narrow_equals_the_upload_of_the_samples() {
+        let cfg = testkit::tiny_features();
+        let d = Dims::from_config(&cfg);
+        let batch = testkit::synthetic_batch(&cfg, 4, 3);
+        let dev = Device::flex();
+        let whole = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        let part = whole.narrow(1..3);
+        // The per-sample host buffers of samples 1 and 2, cut by hand.
+        let cut = |v: &[f32], per: usize| v[per..3 * per].to_vec();
+        let b = batch.size;
+        assert_eq!(part.size, 2);
+        assert_eq!(
+            to_vec(part.agents.clone()),
+            cut(&batch.agents, batch.agents.len() / b)
+        );
+        assert_eq!(
+            to_vec(part.routes.clone()),
+            cut(&batch.routes, batch.routes.len() / b)
+        );
+        assert_eq!(
+            to_vec(part.ego_future.clone()),
+            cut(&batch.ego_future, batch.ego_future.len() / b)
+        );
+        let lanes = to_vec(whole.lanes.clone());
+        let per = lanes.len() / b;
+        assert_eq!(to_vec(part.lanes.clone()), lanes[per..3 * per].to_vec());
+        let pv = to_vec(whole.polygons_point_valid.clone());
+        let per = pv.len() / b;
+        assert_eq!(
+            to_vec(part.polygons_point_valid.clone()),
+            pv[per..3 * per].to_vec()
+        );
+        assert_eq!(part.mode, batch.mode[1..3].to_vec());
+        assert_eq!(part.mode_lon, batch.mode_lon[1..3].to_vec());
+        assert_eq!(part.agents.dims()[0], 2);
+        assert_eq!(part.routes_valid.dims(), [2, d.l]);
     }
 }

@@ -143,6 +143,13 @@ impl ModeSelector {
 
 /// Cross-entropy of the positive mode, averaged over samples whose target is >= 0.
 pub fn mode_cross_entropy(logits: Tensor<2>, targets: &[i64]) -> Tensor<1> {
+    let count = targets.iter().filter(|&&t| t >= 0).count().max(1);
+    mode_cross_entropy_over(logits, targets, count)
+}
+
+/// The summed cross-entropy of the samples with a target divided by `count` (the count of a
+/// whole batch when `logits` holds a chunk of it, so the chunks' losses add up).
+pub fn mode_cross_entropy_over(logits: Tensor<2>, targets: &[i64], count: usize) -> Tensor<1> {
     let dev = logits.device();
     let b = targets.len();
     let idx: Vec<i64> = targets.iter().map(|&t| t.max(0)).collect();
@@ -151,15 +158,21 @@ pub fn mode_cross_entropy(logits: Tensor<2>, targets: &[i64]) -> Tensor<1> {
         .map(|&t| if t >= 0 { 1.0 } else { 0.0 })
         .collect();
     let idx = Tensor::<2, Int>::from_data(TensorData::new(idx, [b, 1]), &dev);
-    let w = Tensor::<1>::from_data(TensorData::new(w.clone(), [b]), &dev);
+    let w = Tensor::<1>::from_data(TensorData::new(w, [b]), &dev);
     let lp: Tensor<1> = log_softmax(logits, 1).gather(1, idx).reshape([b]);
-    let count = w.clone().sum().clamp_min(1.0);
-    (lp * w).sum().neg() / count
+    (lp * w).sum().neg().div_scalar(count.max(1) as f32)
 }
 
 /// Side-task L1 of the positive mode's trajectory vs the expert (valid steps), over samples
 /// with a target (samples without one use mode 0).
 pub fn side_task_loss(side: Tensor<4>, targets: &[i64], bt: &BatchTensors) -> Tensor<1> {
+    let valid = bt.ego_future_valid.clone().sum().clamp_min(1.0);
+    side_task_sum(side, targets, bt) / valid
+}
+
+/// The side-task L1 summed over the valid steps (not normalised): a chunk's share of
+/// [`side_task_loss`] is this divided by the whole batch's valid-step count.
+pub fn side_task_sum(side: Tensor<4>, targets: &[i64], bt: &BatchTensors) -> Tensor<1> {
     let [b, _, t, _] = side.dims();
     let dev = side.device();
     let idx: Vec<i64> = targets.iter().map(|&m| m.max(0)).collect();
@@ -173,7 +186,7 @@ pub fn side_task_loss(side: Tensor<4>, targets: &[i64], bt: &BatchTensors) -> Te
         .abs()
         .sum_dim(2)
         .reshape([b, t]);
-    (l1 * valid.clone()).sum() / valid.sum().clamp_min(1.0)
+    (l1 * valid).sum()
 }
 
 #[cfg(test)]
