@@ -158,6 +158,12 @@ pub struct TrainingConfig {
     /// configs keep their hash).
     #[serde(skip_serializing_if = "is_zero_f64")]
     pub transition_overlap_weight: f64,
+    /// Share of the transition stage's training samples mirrored across the anchor frame's x
+    /// axis ([`crate::augment`]): more varied scenes from the same logs. 0 = none (not written
+    /// then, so older configs keep their hash); the planner stages refuse it (their rewards and
+    /// routes read the map in the location frame).
+    #[serde(skip_serializing_if = "is_zero_f64")]
+    pub mirror_prob: f64,
 }
 
 impl Default for TrainingConfig {
@@ -185,6 +191,7 @@ impl Default for TrainingConfig {
             grad_clip_norm: 0.0,
             lanes: 2,
             transition_overlap_weight: 0.0,
+            mirror_prob: 0.0,
         }
     }
 }
@@ -411,6 +418,7 @@ impl TrainConfig {
             ("training.beta2", t.beta2),
             ("ppo.gamma", p.gamma),
             ("ppo.gae_lambda", p.gae_lambda),
+            ("training.mirror_prob", t.mirror_prob),
             ("ablation.mode_dropout_prob", a.mode_dropout_prob),
             (
                 "ablation.ego_history_dropout_prob",
@@ -441,6 +449,12 @@ impl TrainConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("`{k}` must be a non-negative number, got {v}"));
             }
+        }
+        if t.mirror_prob > 0.0 && t.stage != Stage::Transition {
+            return Err(format!(
+                "`training.mirror_prob` applies to the transition stage only (stage {:?}), got {}",
+                t.stage, t.mirror_prob
+            ));
         }
         if p.update_interval == 0 {
             return Err("`ppo.update_interval` must be > 0".into());
@@ -571,6 +585,24 @@ mod tests {
         assert_ne!(c.hash_hex(), before);
         let back = TrainConfig::from_yaml(&c.to_yaml(), "c").unwrap();
         assert_eq!(back.training.transition_overlap_weight, 10.0);
+    }
+
+    #[test]
+    fn mirror_prob_is_checked_written_only_when_set_and_transition_only() {
+        let c = TrainConfig::default();
+        assert!(!c.to_yaml().contains("mirror_prob"));
+        let e = TrainConfig::from_yaml("training:\n  stage: transition\n  mirror_prob: 1.5\n", "c")
+            .unwrap_err();
+        assert!(e.to_string().contains("training.mirror_prob"), "{e}");
+        let e = TrainConfig::from_yaml("training:\n  stage: il\n  mirror_prob: 0.5\n", "c")
+            .unwrap_err();
+        assert!(e.to_string().contains("transition stage only"), "{e}");
+        let t = TrainConfig::from_yaml("training:\n  stage: transition\n  mirror_prob: 0.5\n", "c")
+            .unwrap();
+        assert!(t.to_yaml().contains("mirror_prob: 0.5"));
+        let mut z = t.clone();
+        z.training.mirror_prob = 0.0;
+        assert_ne!(t.hash_hex(), z.hash_hex());
     }
 
     #[test]

@@ -585,8 +585,17 @@ where
             if state.step >= max_steps {
                 break 'epochs;
             }
-            let batch = item.map_err(TrainError::Data)?;
+            let mut batch = item.map_err(TrainError::Data)?;
             check_batch(&batch, &dims)?;
+            if cfg.training.mirror_prob > 0.0 {
+                crate::augment::mirror_batch(
+                    &mut batch,
+                    &dims,
+                    cfg.training.mirror_prob,
+                    cfg.training.seed,
+                    state.step,
+                );
+            }
             let t0 = Instant::now();
             // Dropout draws from the device RNG: reseed per step so a resumed run matches.
             crate::model::layers::seed(
@@ -968,6 +977,49 @@ mod training_tests {
                 .count(),
             12
         );
+    }
+
+    /// `mirror_prob` 1 trains on exactly the mirrored batches (the same losses as mirroring
+    /// them beforehand with 0), and 0.5 mirrors some samples (other losses than none).
+    #[test]
+    fn mirrored_training_sees_the_mirrored_batches() {
+        let f = testkit::tiny_features();
+        let d = Dims::from_config(&f);
+        // Futures off constant velocity (the zero-initialised residual head predicts it), so
+        // the L1 is not zero and its gradient moves the model.
+        let batches: Vec<Batch> = (0..3)
+            .map(|s| {
+                let mut b = testkit::synthetic_batch(&f, 4, s);
+                for (k, v) in b.agents_future.iter_mut().enumerate() {
+                    *v += 0.3 * ((k * 7 + s as usize) % 5) as f32 - 0.6;
+                }
+                b
+            })
+            .collect();
+        let mirrored: Vec<Batch> = batches
+            .iter()
+            .map(|b| {
+                let mut m = b.clone();
+                for i in 0..m.size {
+                    crate::augment::mirror_sample(&mut m, &d, i);
+                }
+                m
+            })
+            .collect();
+        let cfg = tiny_cfg(Stage::Transition);
+        let dir = tempfile::tempdir().unwrap();
+        let plain = run_n(&cfg, &dir.path().join("p"), batches.clone(), 1, false);
+        let pre = run_n(&cfg, &dir.path().join("m"), mirrored, 1, false);
+        let mut all = cfg.clone();
+        all.training.mirror_prob = 1.0;
+        let on = run_n(&all, &dir.path().join("a"), batches.clone(), 1, false);
+        assert_eq!(on.losses, pre.losses);
+        assert_ne!(on.losses, plain.losses);
+        let mut half = cfg.clone();
+        half.training.mirror_prob = 0.5;
+        let some = run_n(&half, &dir.path().join("h"), batches, 1, false);
+        assert_ne!(some.losses, plain.losses);
+        assert_ne!(some.losses, on.losses);
     }
 
     #[test]
