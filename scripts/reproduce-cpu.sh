@@ -8,6 +8,8 @@
 #
 # Usage: scripts/reproduce-cpu.sh [OUT]   (default out/reproduce-cpu; reruns resume)
 # Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=12 MINUTES=3 TM_STEPS=6400 RL_STEPS=400
+#   TM_RESTART=0 (N > 0: a warm restart of stage 1, N more transition steps from its last checkpoint
+#   with a fresh optimiser and learning-rate schedule, run-tm-restart; the planners then train on it)
 #   IL_EPOCHS=6 SCENARIOS=96 (12 held-out logs give 84) OL_BATCHES=10 ABLATION=1 (0 skips the vanilla-RL run)
 #   EVAL2_LOGS=24 (a second held-out set, seed 303, 168 scenarios, closed loop CLS-NR only; 0 skips it)
 #   RL_EXTEND=0 (N > RL_STEPS: also resume a copy of the RL run to N PPO steps, run-rl-ext, evaluated
@@ -29,6 +31,7 @@ TRAIN_LOGS="${TRAIN_LOGS:-24}"
 EVAL_LOGS="${EVAL_LOGS:-12}"
 MINUTES="${MINUTES:-3}"
 TM_STEPS="${TM_STEPS:-6400}"
+TM_RESTART="${TM_RESTART:-0}"
 RL_STEPS="${RL_STEPS:-400}"
 IL_EPOCHS="${IL_EPOCHS:-6}"
 SCENARIOS="${SCENARIOS:-96}"
@@ -71,6 +74,14 @@ sed "s/^  max_steps: .*/  max_steps: $TM_STEPS/" configs/train/cpu-transition.ya
 "$CARP" train --config "$OUT/transition.yaml" --cache "$OUT/train/cache" --out "$OUT/run-tm"
 stamp "transition"
 TM="$OUT/run-tm/checkpoints/$(cat "$OUT/run-tm/checkpoints/latest")"
+if [ "$TM_RESTART" -gt 0 ]; then
+  echo "== train: transition model, warm restart ($TM_RESTART steps from $TM, fresh optimiser and schedule)"
+  sed -e "s/^  max_steps: .*/  max_steps: $TM_RESTART/" -e "s|^training:|training:\n  init_from: $TM|" \
+    "$OUT/transition.yaml" > "$OUT/transition-restart.yaml"
+  "$CARP" train --config "$OUT/transition-restart.yaml" --cache "$OUT/train/cache" --out "$OUT/run-tm-restart"
+  stamp "transition restart"
+  TM="$OUT/run-tm-restart/checkpoints/$(cat "$OUT/run-tm-restart/checkpoints/latest")"
+fi
 echo "== train: IL planner ($IL_EPOCHS epochs) on the frozen transition model"
 sed -e "s/^  epochs: .*/  epochs: $IL_EPOCHS/" -e "s|^training:|training:\n  init_from: $TM|" \
   configs/train/cpu-il.yaml > "$OUT/il.yaml"
@@ -156,7 +167,7 @@ echo "== results"
   echo
   echo "Machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); load at the end $(cut -d' ' -f1-3 /proc/loadavg)."
   echo "Data: $TRAIN_LOGS training logs, $EVAL_LOGS + $EVAL2_LOGS held-out logs (two sets) x $MINUTES min. Training wall time: $TRAIN_S s."
-  echo "Command: scripts/reproduce-cpu.sh $OUT (TRAIN_LOGS=$TRAIN_LOGS EVAL_LOGS=$EVAL_LOGS EVAL2_LOGS=$EVAL2_LOGS MINUTES=$MINUTES TM_STEPS=$TM_STEPS IL_EPOCHS=$IL_EPOCHS RL_STEPS=$RL_STEPS SCENARIOS=$SCENARIOS)"
+  echo "Command: scripts/reproduce-cpu.sh $OUT (TRAIN_LOGS=$TRAIN_LOGS EVAL_LOGS=$EVAL_LOGS EVAL2_LOGS=$EVAL2_LOGS MINUTES=$MINUTES TM_STEPS=$TM_STEPS TM_RESTART=$TM_RESTART IL_EPOCHS=$IL_EPOCHS RL_STEPS=$RL_STEPS SCENARIOS=$SCENARIOS)"
   echo
   echo "Closed loop (CLS-NR, held-out scenarios; learned planners queried at 1 Hz):"
   echo

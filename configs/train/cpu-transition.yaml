@@ -1,9 +1,11 @@
 # CPU recipe (scripts/reproduce-cpu.sh), stage 1: the non-reactive transition model on 2 cores.
 # Two encoder layers (`transition_layers`; the planner keeps one): at 6,400 steps agent ADE 1.19 m
-# (constant-velocity agents 2.38 m) and the expert's logged future runs into its predicted agents in
-# 1.6 % of held-out samples (at fault), against 4.1 % for one layer at the same steps
-# (docs/planner-diagnostics.md, "Two encoder layers"). The model section must equal the planner
-# configs' (cpu-il.yaml, cpu-rl*.yaml): stage 2 loads this checkpoint into the same planner.
+# (constant-velocity agents 2.38 m); the expert's logged future runs into its predicted agents at
+# fault in 1.6 % of held-out samples on an AVX2 box (4.1 % on an AVX-512 one), against 4.1 % for one
+# layer (docs/planner-diagnostics.md, "Two encoder layers"). Those are the first 320 held-out
+# samples, two logs: over 10 logs this config's model overlaps the expert in 9.4 %, 4.7 % at fault
+# ("The warm restart inside the recipe"). The model section must equal the planner configs'
+# (cpu-il.yaml, cpu-rl*.yaml): stage 2 loads this checkpoint into the same planner.
 model:
   d_model: 64
   layers: 1

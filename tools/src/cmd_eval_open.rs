@@ -42,6 +42,11 @@ pub struct OpenLoopArgs {
     /// Evaluate at most this many batches.
     #[arg(long, default_value_t = 50)]
     pub max_batches: usize,
+    /// Evaluate every n-th batch of the (unshuffled) split only: with `--max-batches` a sample
+    /// spread over all its logs at the cost of the first few batches (1 = consecutive batches,
+    /// which come from the first logs only).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub batch_stride: u64,
     /// Print as JSON.
     #[arg(long)]
     pub json: bool,
@@ -84,6 +89,10 @@ pub struct OpenLoopReport {
     pub collision_rate: [f64; 3],
     /// Share of candidates leaving the drivable area: mean, min, max over samples.
     pub offroad_rate: [f64; 3],
+    /// Share of samples whose expert stands at the present frame (< 0.5 m/s), and the share of
+    /// those whose expert stays standing over its whole future (< 1 m): what a transition model
+    /// that sees only the present cannot tell apart for the cars queued behind it.
+    pub expert_standing_at_present: [f64; 2],
     /// Share of samples whose expert (logged) future overlaps a predicted agent: how often the
     /// rule selector's safety check would reject the ground truth itself.
     pub expert_collision_predicted: f64,
@@ -156,7 +165,7 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
     let d = loader.dims();
     let mut acc = Acc::default();
     let mut losses = vec![];
-    for (k, batch) in loader.iter().enumerate() {
+    for (k, batch) in strided(loader.iter(), a.batch_stride as usize).enumerate() {
         if k >= a.max_batches {
             break;
         }
@@ -234,7 +243,7 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
                 .map(|(k, &c)| format!("{}:{:.2}", k + 1, share(c)))
                 .collect();
             println!(
-                "    their first overlap ({} samples): at step {}; agent ahead {:.2} / behind {:.2} / beside {:.2}; vehicle {:.2} / pedestrian {:.2} / bicycle {:.2}; expert standing {:.2}; agent unlogged at that step {:.2}",
+                "    their first overlap ({} samples): at step {}; agent ahead {:.2} / behind {:.2} / beside {:.2}; vehicle {:.2} / pedestrian {:.2} / bicycle {:.2}; expert standing {:.2}; agent unlogged at that step {:.2}; agent standing at the present {:.2}; predicted >= 1 m further than logged {:.2}; expert standing and agent predicted to start from standstill {:.2}; expert standing and predicted >= 1 m further than logged {:.2}; logged >= 1 m further than predicted {:.2}; agent standing at the present and logged >= 1 m further than predicted {:.2}",
                 bd.samples,
                 steps.join(" "),
                 share(bd.ahead_behind_beside[0]),
@@ -245,8 +254,18 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
                 share(bd.by_category[2]),
                 share(bd.ego_standing),
                 share(bd.unlogged),
+                share(bd.agent_standing),
+                share(bd.ran_past_log),
+                share(bd.standing_both_predicted_to_start),
+                share(bd.ego_standing_ran_past_log),
+                share(bd.fell_behind_log),
+                share(bd.standing_agent_fell_behind),
             );
         }
+        println!(
+            "  expert standing at the present {:.3} of samples; of those, standing all the future {:.3}",
+            r.expert_standing_at_present[0], r.expert_standing_at_present[1]
+        );
         println!(
             "  expert future colliding with constant-velocity agents (baseline) {:.3} (at fault {:.3})",
             r.expert_collision_cv[0], r.expert_collision_cv[1]
@@ -338,6 +357,9 @@ struct Acc {
     expert_cv: [usize; 2],
     expert_off: usize,
     expert_red: usize,
+    /// Samples whose expert stands at the present (< 0.5 m/s), and of those the ones whose
+    /// expert stays standing (< 1 m over its future).
+    ego_still: [usize; 2],
     stops: usize,
     variants: Vec<[f64; 2]>,
     off: Vec<f64>,
@@ -488,6 +510,10 @@ impl Acc {
             // Constant velocity from the present ego state (anchor frame).
             let o = (b * d.h1 + d.h1 - 1) * D_A;
             let (vx, vy) = (batch.ego_history[o + 4], batch.ego_history[o + 5]);
+            if vx.hypot(vy) < 0.5 {
+                self.ego_still[0] += 1;
+                self.ego_still[1] += stays_standing(batch, b, d) as usize;
+            }
             let cv: Vec<f32> = (0..steps)
                 .flat_map(|t| {
                     let s = (t + 1) as f32 * dt;
@@ -582,6 +608,10 @@ impl Acc {
             expert_collision_predicted_at_fault: self.expert_fault as f64 / n,
             expert_collision_cv: [self.expert_cv[0] as f64 / n, self.expert_cv[1] as f64 / n],
             expert_offroad: self.expert_off as f64 / n,
+            expert_standing_at_present: [
+                self.ego_still[0] as f64 / n,
+                self.ego_still[1] as f64 / self.ego_still[0].max(1) as f64,
+            ],
             expert_runs_red: self.expert_red as f64 / n,
             emergency_stops: self.stops as f64 / n,
             selector_variants: SELECTOR_VARIANTS
@@ -646,6 +676,14 @@ struct FirstOverlap {
     unlogged: bool,
     /// The expert moves less than 1 m over its whole future.
     ego_standing: bool,
+    /// The agent stands at the present frame (speed < 0.5 m/s).
+    agent_standing: bool,
+    /// The agent is logged at that step and its predicted position lies at least 1 m further
+    /// from its present one than its logged position does: predicted to go where it did not.
+    ran_past_log: bool,
+    /// The agent is logged at that step at least 1 m further from its present position than
+    /// predicted: it went on (drove off, or away) where the prediction stayed behind.
+    fell_behind_log: bool,
 }
 
 /// Counts of the samples whose expert future overlaps a predicted agent, by the kind of their
@@ -665,6 +703,22 @@ pub struct OverlapBreakdown {
     pub ego_standing: usize,
     /// The agent has no logged pose at the overlap step.
     pub unlogged: usize,
+    /// The agent stands at the present frame (< 0.5 m/s).
+    pub agent_standing: usize,
+    /// The agent's prediction runs at least 1 m further from its present position than its
+    /// logged pose at that step (it went less far, or stayed).
+    pub ran_past_log: usize,
+    /// Both: the expert stands all the future and the agent stood at the present but is
+    /// predicted to move off (a queue predicted to start that did not).
+    pub standing_both_predicted_to_start: usize,
+    /// The expert stands all the future and the agent's prediction runs at least 1 m past its
+    /// log: an agent that stopped short of (or turned away from) the standing ego, predicted on.
+    pub ego_standing_ran_past_log: usize,
+    /// The agent's logged pose lies at least 1 m further from its present one than predicted.
+    pub fell_behind_log: usize,
+    /// The agent stood at the present and drove off in the log (>= 1 m further than
+    /// predicted): a standing car predicted to stay that started, the ego following it.
+    pub standing_agent_fell_behind: usize,
 }
 
 impl OverlapBreakdown {
@@ -685,6 +739,13 @@ impl OverlapBreakdown {
         self.by_category[(f.category as usize).min(2)] += 1;
         self.ego_standing += f.ego_standing as usize;
         self.unlogged += f.unlogged as usize;
+        self.agent_standing += f.agent_standing as usize;
+        self.ran_past_log += f.ran_past_log as usize;
+        self.standing_both_predicted_to_start +=
+            (f.ego_standing && f.agent_standing && f.ran_past_log) as usize;
+        self.ego_standing_ran_past_log += (f.ego_standing && f.ran_past_log) as usize;
+        self.fell_behind_log += f.fell_behind_log as usize;
+        self.standing_agent_fell_behind += (f.agent_standing && f.fell_behind_log) as usize;
     }
 }
 
@@ -776,20 +837,42 @@ fn first_overlap(
             .overlaps(ego)
     })?;
     let a = ((b * d.n + i) * d.h1 + d.h1 - 1) * D_A;
-    let last = (0..d.t)
-        .rev()
-        .find(|&k| batch.ego_future_mask[b * d.t + k])
-        .map(|k| {
-            let g = &batch.ego_future[(b * d.t + k) * 3..(b * d.t + k) * 3 + 2];
-            g[0].hypot(g[1])
-        });
+    let (x0, y0) = (batch.agents[a], batch.agents[a + 1]);
+    let p = ((b * d.n + i) * d.t + t) * 3;
+    let unlogged = !batch.agents_future_mask[(b * d.n + i) * d.t + t];
+    let travel = |x: f32, y: f32| (x - x0).hypot(y - y0);
+    let (went, predicted) = (
+        travel(batch.agents_future[p], batch.agents_future[p + 1]),
+        travel(pred[p], pred[p + 1]),
+    );
+    let ran_past_log = !unlogged && predicted >= went + 1.0;
+    let fell_behind_log = !unlogged && went >= predicted + 1.0;
     Some(FirstOverlap {
         step: t,
-        rel: (batch.agents[a], batch.agents[a + 1]),
+        rel: (x0, y0),
         category: batch.agents[a + 9].round().clamp(0.0, 255.0) as u8,
-        unlogged: !batch.agents_future_mask[(b * d.n + i) * d.t + t],
-        ego_standing: last.is_some_and(|m| m < 1.0),
+        unlogged,
+        ego_standing: stays_standing(batch, b, d),
+        agent_standing: batch.agents[a + 4].hypot(batch.agents[a + 5]) < 0.5,
+        ran_past_log,
+        fell_behind_log,
     })
+}
+
+/// Every `stride`-th item of `it`, from the first (`--batch-stride`).
+fn strided<I: Iterator>(it: I, stride: usize) -> impl Iterator<Item = I::Item> {
+    it.step_by(stride.max(1))
+}
+
+/// Whether sample `b`'s expert ends its (valid) future less than 1 m from where it is now.
+fn stays_standing(batch: &Batch, b: usize, d: &Dims) -> bool {
+    (0..d.t)
+        .rev()
+        .find(|&k| batch.ego_future_mask[b * d.t + k])
+        .is_some_and(|k| {
+            let g = &batch.ego_future[(b * d.t + k) * 3..(b * d.t + k) * 3 + 2];
+            g[0].hypot(g[1]) < 1.0
+        })
 }
 
 /// The valid route nearest to `p` and the arc length of `p`'s nearest route point along it.
@@ -957,6 +1040,46 @@ mod tests {
     }
 
     #[test]
+    fn batch_stride_spreads_the_batches() {
+        let got: Vec<usize> = strided(0..10, 3).collect();
+        assert_eq!(got, vec![0, 3, 6, 9]);
+        assert_eq!(strided(0..4, 1).count(), 4);
+        // Ten of the 75 batches of a 12-log held-out cache (200 samples a log, 32 a batch, in
+        // log order): stride 7 spreads them over 10 of the logs, stride 1 keeps them in two.
+        let logs = |s: usize| {
+            let mut l: Vec<usize> = strided(0..75usize, s)
+                .take(10)
+                .map(|k| k * 32 / 200)
+                .collect();
+            l.dedup();
+            l
+        };
+        assert_eq!(logs(1), vec![0, 1]);
+        assert_eq!(logs(7), vec![0, 1, 2, 3, 4, 5, 6, 7, 8, 10]);
+    }
+
+    #[test]
+    fn standing_expert_by_hand() {
+        let (_, mut batch) = case([0.1, 0.5, 0.1, 0.1, 0.1, 0.1], 1);
+        let d = Dims::from_config(&carp_train::testkit::tiny_features());
+        // The case's expert drives 1 m a step: not standing.
+        assert!(!stays_standing(&batch, 0, &d));
+        // 0.9 m from the present at its last valid step (the step after it masked): standing;
+        // the masked step 1.5 m away does not count, 1 m does not count as standing.
+        for t in 0..d.t {
+            batch.ego_future[t * 3..t * 3 + 2].copy_from_slice(&[0.45 * t as f32, 0.0]);
+        }
+        batch.ego_future[(d.t - 1) * 3] = 1.5;
+        batch.ego_future_mask[d.t - 1] = false;
+        assert!(stays_standing(&batch, 0, &d));
+        batch.ego_future[(d.t - 2) * 3] = 1.0;
+        assert!(!stays_standing(&batch, 0, &d));
+        // No valid future: not standing (nothing to say it stays).
+        batch.ego_future_mask.iter_mut().for_each(|m| *m = false);
+        assert!(!stays_standing(&batch, 0, &d));
+    }
+
+    #[test]
     fn expert_collisions_by_hand() {
         let (_, mut batch) = case([0.1, 0.5, 0.1, 0.1, 0.1, 0.1], 1);
         let cfg = carp_train::testkit::tiny_features();
@@ -1020,6 +1143,24 @@ mod tests {
         // Its front (-1 + 2) is past the ego's rear (1 - 0.539) from the first step on.
         let f = first(&batch, &pred).expect("an overlap");
         assert_eq!((f.step, f.rel), (0, (-2.0, 0.0)));
+        // Standing at the present (no velocity); logged 10.5 m on at that step (8.5, 0), so the
+        // prediction (1 m on) did not run past its log; logged where it stood, it did.
+        batch.agents[a + 4] = 0.0;
+        batch.agents[a + 5] = 0.0;
+        let f = first(&batch, &pred).expect("an overlap");
+        assert!(f.agent_standing && !f.ran_past_log && f.fell_behind_log);
+        batch.agents_future[0] = -2.0;
+        let f = first(&batch, &pred).expect("an overlap");
+        assert!(f.agent_standing && f.ran_past_log && !f.fell_behind_log && !f.ego_standing);
+        // Logged 0.4 m on, predicted 1 m on: not 1 m past its log; at 0.6 m/s it is not standing.
+        batch.agents_future[0] = -1.6;
+        let f = first(&batch, &pred).expect("an overlap");
+        assert!(!f.ran_past_log && !f.fell_behind_log);
+        batch.agents_future[0] = -2.0;
+        batch.agents[a + 4] = 0.6;
+        assert!(!first(&batch, &pred).expect("an overlap").agent_standing);
+        batch.agents[a + 4] = 0.0;
+        let f = first(&batch, &pred).expect("an overlap");
         let mut bd = OverlapBreakdown::default();
         bd.add(&f, d.t);
         bd.add(
@@ -1029,6 +1170,9 @@ mod tests {
                 category: 2,
                 unlogged: true,
                 ego_standing: true,
+                agent_standing: true,
+                ran_past_log: true,
+                fell_behind_log: false,
             },
             d.t,
         );
@@ -1037,6 +1181,25 @@ mod tests {
         assert_eq!(bd.ahead_behind_beside, [0, 1, 1]);
         assert_eq!(bd.by_category, [1, 0, 1]);
         assert_eq!((bd.ego_standing, bd.unlogged), (1, 1));
+        assert_eq!((bd.agent_standing, bd.ran_past_log), (2, 2));
+        assert_eq!(bd.standing_both_predicted_to_start, 1);
+        assert_eq!(bd.ego_standing_ran_past_log, 1);
+        assert_eq!((bd.fell_behind_log, bd.standing_agent_fell_behind), (0, 0));
+        // A standing agent that drove off in the log, and a moving one that did.
+        let drove_off = FirstOverlap {
+            ran_past_log: false,
+            fell_behind_log: true,
+            ..f
+        };
+        bd.add(&drove_off, d.t);
+        bd.add(
+            &FirstOverlap {
+                agent_standing: false,
+                ..drove_off
+            },
+            d.t,
+        );
+        assert_eq!((bd.fell_behind_log, bd.standing_agent_fell_behind), (2, 1));
         // The expert's corners leave a road of half-width 1 m (ego half-width 1.0 + 0.0 lateral
         // sits exactly on the edge; 1.2 m of lateral offset at the last step leaves it).
         let narrow = |_: &Batch, _: usize, _: f32, y: f32| y.abs() <= 1.0;
