@@ -56,6 +56,14 @@ pub struct OpenLoopArgs {
     /// Evaluate on the training split instead (to tell overfitting from a train/eval mismatch).
     #[arg(long)]
     pub train_split: bool,
+    /// Skip the model: only the expert-overlap rates of the agent-prediction baselines
+    /// ([`OverlapBaselines`]), which are cheap, so a whole split can be scored.
+    #[arg(long)]
+    pub baselines_only: bool,
+    /// Run the transition model only (no selector, generator or rule selector): its agent
+    /// errors and expert-overlap rates with their baselines, at a small fraction of the cost.
+    #[arg(long, conflicts_with = "baselines_only")]
+    pub transition_only: bool,
 }
 
 /// Open-loop results.
@@ -106,6 +114,13 @@ pub struct OpenLoopReport {
     /// The same two shares with constant-velocity agents in place of the transition model's
     /// predictions (any overlap, at fault): the baseline the transition model should beat.
     pub expert_collision_cv: [f64; 2],
+    /// Among the samples with a light cue ([`light_cue`]): the share whose expert overlaps a
+    /// predicted agent (any, at fault); whether the model reads the cue shows against
+    /// [`OverlapBaselines::standing_held`] on the same samples.
+    pub expert_collision_predicted_cued: [f64; 2],
+    /// The expert-overlap rate of prediction baselines built from the log itself: what a
+    /// predictor that keeps standing agents standing cannot get under (see [`OverlapBaselines`]).
+    pub expert_overlap_baselines: OverlapBaselines,
     /// Share of samples whose expert footprint leaves the drivable raster at some step (the
     /// selector's drivable gate applied to the ground truth).
     pub expert_offroad: f64,
@@ -145,6 +160,9 @@ pub struct OpenLoopReport {
 /// Runs `carp eval open-loop`.
 pub fn run(a: OpenLoopArgs) -> Result<()> {
     let cfg = TrainConfig::from_file(&a.run.join("config.yaml"))?;
+    if a.baselines_only {
+        return run_baselines(&a, &cfg);
+    }
     let dev = select(DeviceChoice::Cpu)?;
     let ckpt = carp_train::checkpoint::latest(&a.run)?
         .with_context(|| format!("{}: no checkpoint", a.run.display()))?;
@@ -170,6 +188,12 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
             break;
         }
         let batch = batch?;
+        if a.transition_only {
+            let agents = carp_train::plan::predict_agents(&planner, &batch, &cfg, &dev)?;
+            let dt = cfg.features.future_step_s as f32;
+            acc.add_transition(&batch, &d, &agents, dt, &drivable);
+            continue;
+        }
         losses.push(carp_train::run::validation_loss(&planner, &batch, &cfg, &dev)? as f64);
         let out = plan(&planner, &batch, &cfg, &dev, &drivable)?;
         acc.add(&batch, &d, &cfg, &out, &drivable);
@@ -193,39 +217,41 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
             r.samples,
             ckpt.display()
         );
-        println!(
-            "  selected      ADE {:.3} m  FDE {:.3} m  (rule-augmented)",
-            r.ade, r.fde
-        );
-        println!(
-            "  top mode      ADE {:.3} m  FDE {:.3} m  (selector argmax, no rules)",
-            r.top_ade, r.top_fde
-        );
-        println!(
-            "  positive mode ADE {:.3} m  (the ground-truth mode's rollout)",
-            r.positive_ade
-        );
-        println!(
-            "  selector accuracy {:.3} (argmax = positive mode)",
-            r.selector_accuracy
-        );
-        println!(
-            "  best of modes ADE {:.3} m  FDE {:.3} m",
-            r.min_ade, r.min_fde
-        );
-        println!(
-            "  const. vel.   ADE {:.3} m  FDE {:.3} m",
-            r.cv_ade, r.cv_fde
-        );
-        println!("  validation loss {:.4}", r.val_loss);
-        println!(
-            "  candidates colliding  mean {:.3} min {:.3} max {:.3}",
-            r.collision_rate[0], r.collision_rate[1], r.collision_rate[2]
-        );
-        println!(
-            "  candidates off-road   mean {:.3} min {:.3} max {:.3}",
-            r.offroad_rate[0], r.offroad_rate[1], r.offroad_rate[2]
-        );
+        if !a.transition_only {
+            println!(
+                "  selected      ADE {:.3} m  FDE {:.3} m  (rule-augmented)",
+                r.ade, r.fde
+            );
+            println!(
+                "  top mode      ADE {:.3} m  FDE {:.3} m  (selector argmax, no rules)",
+                r.top_ade, r.top_fde
+            );
+            println!(
+                "  positive mode ADE {:.3} m  (the ground-truth mode's rollout)",
+                r.positive_ade
+            );
+            println!(
+                "  selector accuracy {:.3} (argmax = positive mode)",
+                r.selector_accuracy
+            );
+            println!(
+                "  best of modes ADE {:.3} m  FDE {:.3} m",
+                r.min_ade, r.min_fde
+            );
+            println!(
+                "  const. vel.   ADE {:.3} m  FDE {:.3} m",
+                r.cv_ade, r.cv_fde
+            );
+            println!("  validation loss {:.4}", r.val_loss);
+            println!(
+                "  candidates colliding  mean {:.3} min {:.3} max {:.3}",
+                r.collision_rate[0], r.collision_rate[1], r.collision_rate[2]
+            );
+            println!(
+                "  candidates off-road   mean {:.3} min {:.3} max {:.3}",
+                r.offroad_rate[0], r.offroad_rate[1], r.offroad_rate[2]
+            );
+        }
         println!(
             "  expert future colliding: with predicted agents {:.3} (at fault {:.3}), with logged agents {:.3}; expert off the drivable raster {:.3}",
             r.expert_collision_predicted,
@@ -270,26 +296,34 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
             "  expert future colliding with constant-velocity agents (baseline) {:.3} (at fault {:.3})",
             r.expert_collision_cv[0], r.expert_collision_cv[1]
         );
+        print_baselines(&r.expert_overlap_baselines);
         println!(
-            "  expert future entering a red connector {:.3}; emergency stops {:.3}",
-            r.expert_runs_red, r.emergency_stops
+            "  in the samples with a light cue: expert overlaps predicted agents {:.1} % (at fault {:.1} %)",
+            100.0 * r.expert_collision_predicted_cued[0],
+            100.0 * r.expert_collision_predicted_cued[1]
         );
-        for (name, v) in &r.selector_variants {
-            println!("  selected, {name}  ADE {:.3} m  FDE {:.3} m", v[0], v[1]);
+        if !a.transition_only {
+            println!(
+                "  expert future entering a red connector {:.3}; emergency stops {:.3}",
+                r.expert_runs_red, r.emergency_stops
+            );
+            for (name, v) in &r.selector_variants {
+                println!("  selected, {name}  ADE {:.3} m  FDE {:.3} m", v[0], v[1]);
+            }
+            println!(
+                "  mode consistency: lateral {:.3}, longitudinal {:.3}",
+                r.lateral_consistency, r.longitudinal_consistency
+            );
+            let rules = if cfg.ablation.rule_ttc || cfg.ablation.rule_speed_limit {
+                "without"
+            } else {
+                "with"
+            };
+            println!(
+                "  selected {rules} TTC/speed-limit terms  ADE {:.3} m  FDE {:.3} m",
+                r.selected_other_rules[0], r.selected_other_rules[1]
+            );
         }
-        println!(
-            "  mode consistency: lateral {:.3}, longitudinal {:.3}",
-            r.lateral_consistency, r.longitudinal_consistency
-        );
-        let rules = if cfg.ablation.rule_ttc || cfg.ablation.rule_speed_limit {
-            "without"
-        } else {
-            "with"
-        };
-        println!(
-            "  selected {rules} TTC/speed-limit terms  ADE {:.3} m  FDE {:.3} m",
-            r.selected_other_rules[0], r.selected_other_rules[1]
-        );
         let row = |v: &[f64; 5]| {
             format!(
                 "ADE {:.3}  FDE {:.3}  @1s {:.3}  @3s {:.3}  @8s {:.3}",
@@ -305,23 +339,249 @@ pub fn run(a: OpenLoopArgs) -> Result<()> {
             "  const. vel. agents (baseline):       {}",
             row(&r.cv_agents)
         );
-        println!(
-            "  selector top-1 {:.3}  top-5 {:.3}  most-frequent-mode baseline {:.3}  ECE {:.3}",
-            r.selector_accuracy, r.selector_top5, r.selector_majority_baseline, r.selector_ece
-        );
-        let modes = |v: &[(usize, f64)]| {
-            v.iter()
-                .map(|(m, s)| format!("{m}:{s:.2}"))
-                .collect::<Vec<_>>()
-                .join(" ")
-        };
-        println!(
-            "  selector argmax modes {}  positive modes {}  (mode:share; mode = lat * N_lon + lon)",
-            modes(&r.selector_predicted_modes),
-            modes(&r.selector_positive_modes)
-        );
+        if !a.transition_only {
+            println!(
+                "  selector top-1 {:.3}  top-5 {:.3}  most-frequent-mode baseline {:.3}  ECE {:.3}",
+                r.selector_accuracy, r.selector_top5, r.selector_majority_baseline, r.selector_ece
+            );
+            let modes = |v: &[(usize, f64)]| {
+                v.iter()
+                    .map(|(m, s)| format!("{m}:{s:.2}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            };
+            println!(
+                "  selector argmax modes {}  positive modes {}  (mode:share; mode = lat * N_lon + lon)",
+                modes(&r.selector_predicted_modes),
+                modes(&r.selector_positive_modes)
+            );
+        }
     }
     Ok(())
+}
+
+/// `carp eval open-loop --baselines-only`: the agent-prediction baselines' expert-overlap rates
+/// over the split, without loading or running a model.
+fn run_baselines(a: &OpenLoopArgs, cfg: &TrainConfig) -> Result<()> {
+    let loader = split_loader(
+        &a.cache,
+        LoaderOptions {
+            batch_size: 32,
+            shuffle: false,
+            ..LoaderOptions::default()
+        },
+        a.val_every,
+        !a.train_split,
+    )?;
+    let rasters = Arc::new(Rasters::load(&a.cache, &loader)?);
+    let r2 = Arc::clone(&rasters);
+    let drivable = move |b: &Batch, i: usize, x: f32, y: f32| r2.drivable(b, i, x, y);
+    let d = loader.dims();
+    let dt = cfg.features.future_step_s as f32;
+    let mut counts = BaselineCounts::default();
+    for (k, batch) in strided(loader.iter(), a.batch_stride as usize).enumerate() {
+        if k >= a.max_batches {
+            break;
+        }
+        let batch = batch?;
+        let cv = constant_velocity_agents(&batch, (d.n, d.h1, d.t), dt);
+        for b in 0..batch.size {
+            counts.add(&batch, b, &d, &cv, dt, &drivable);
+        }
+    }
+    if counts.n == 0 {
+        bail!("{}: no validation samples", a.cache.display());
+    }
+    let r = counts.report();
+    if let Some(path) = &a.json_out {
+        let tmp = path.with_extension("json.tmp");
+        std::fs::write(&tmp, serde_json::to_string_pretty(&r)?)
+            .with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        println!("expert-overlap baselines on {} samples:", r.samples);
+        print_baselines(&r);
+    }
+    Ok(())
+}
+
+/// The lines `eval open-loop` prints for [`OverlapBaselines`].
+fn print_baselines(r: &OverlapBaselines) {
+    let pct = |v: [f64; 2]| format!("{:.1} % (at fault {:.1} %)", 100.0 * v[0], 100.0 * v[1]);
+    println!(
+        "  expert overlaps: constant-velocity agents {}; logged agent futures {}",
+        pct(r.constant_velocity),
+        pct(r.logged)
+    );
+    println!(
+        "  expert overlaps: logged futures, agents standing at the present held {}; held only without a light cue {} (cue in {:.1} % of samples)",
+        pct(r.standing_held),
+        pct(r.standing_held_uncued),
+        100.0 * r.light_cue
+    );
+    println!(
+        "  in the samples with a light cue: logged futures, standing agents held {}",
+        pct(r.standing_held_cued)
+    );
+    println!(
+        "  expert standing at the present {:.1} % of samples, starting within the horizon {:.1} %",
+        100.0 * r.expert_standing,
+        100.0 * r.expert_starts
+    );
+}
+
+/// Agent predictions made from the log, scored like the transition model's: how often the
+/// logged expert's future overlaps them (any overlap, at fault), as shares of the samples.
+///
+/// `logged` is the log itself (a perfect predictor; agents absent where unlogged), ~0 by
+/// construction. `standing_held` is the log with every agent standing at the present
+/// (< 0.5 m/s) held where it stands: a predictor perfect in everything except that it never
+/// sees a standing car start, which is what a model of s_0 predicts when starting is rare and
+/// unannounced (a queue waiting for a green). `standing_held_uncued` holds them only in samples
+/// whose map shows no light cue ([`light_cue`]): a predictor that also foresees every start the
+/// present lights announce. Their rates bound from below what any such predictor scores.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct OverlapBaselines {
+    /// Samples scored.
+    pub samples: usize,
+    /// Constant-velocity agents: [any, at fault].
+    pub constant_velocity: [f64; 2],
+    /// The logged agent futures: [any, at fault].
+    pub logged: [f64; 2],
+    /// Logged futures, agents standing at the present held: [any, at fault].
+    pub standing_held: [f64; 2],
+    /// The same, held only in samples without a light cue: [any, at fault].
+    pub standing_held_uncued: [f64; 2],
+    /// Share of samples with a light cue.
+    pub light_cue: f64,
+    /// Among the samples with a light cue: the share whose expert overlaps the held log
+    /// (any, at fault), the rate a predictor that ignores the cue reaches there at best.
+    pub standing_held_cued: [f64; 2],
+    /// Share of samples whose expert stands at the present (< 0.5 m/s).
+    pub expert_standing: f64,
+    /// Share of samples whose expert stands at the present and moves at least 2 m within its
+    /// (training-grid) future: a start from standstill.
+    pub expert_starts: f64,
+}
+
+/// Counts behind [`OverlapBaselines`].
+#[derive(Debug, Clone, Default)]
+struct BaselineCounts {
+    n: usize,
+    cv: [usize; 2],
+    logged: [usize; 2],
+    held: [usize; 2],
+    held_uncued: [usize; 2],
+    cue: usize,
+    standing: usize,
+    starts: usize,
+}
+
+impl BaselineCounts {
+    /// Scores sample `b` (skipped without a valid expert future); `cv` = constant-velocity
+    /// agents of the batch.
+    fn add(
+        &mut self,
+        batch: &Batch,
+        b: usize,
+        d: &Dims,
+        cv: &[f32],
+        dt: f32,
+        drivable: carp_train::rewards::DrivableFn<'_>,
+    ) {
+        if !(0..d.t).any(|t| batch.ego_future_mask[b * d.t + t]) {
+            return;
+        }
+        self.n += 1;
+        let (el, ew) = ego_size(batch, b, d.h1);
+        let score = |pred: &[f32], into: &mut [usize; 2]| {
+            let e = expert_collisions(batch, b, d, pred, (el, ew), dt, drivable);
+            into[0] += e.predicted as usize;
+            into[1] += e.predicted_at_fault as usize;
+        };
+        let cue = light_cue(batch, b, d);
+        let one = |hold: bool| logged_agents(batch, b, d, hold);
+        let (logged, held) = (one(false), one(true));
+        score(cv, &mut self.cv);
+        score(&logged, &mut self.logged);
+        score(&held, &mut self.held);
+        score(if cue { &logged } else { &held }, &mut self.held_uncued);
+        self.cue += cue as usize;
+        let o = (b * d.h1 + d.h1 - 1) * D_A;
+        if batch.ego_history[o + 4].hypot(batch.ego_history[o + 5]) < 0.5 {
+            self.standing += 1;
+            self.starts += (0..d.t).any(|t| {
+                let g = &batch.ego_future[(b * d.t + t) * 3..(b * d.t + t) * 3 + 2];
+                batch.ego_future_mask[b * d.t + t] && g[0].hypot(g[1]) >= 2.0
+            }) as usize;
+        }
+    }
+
+    fn report(&self) -> OverlapBaselines {
+        let n = self.n.max(1) as f64;
+        let s = |c: [usize; 2]| [c[0] as f64 / n, c[1] as f64 / n];
+        OverlapBaselines {
+            samples: self.n,
+            constant_velocity: s(self.cv),
+            logged: s(self.logged),
+            standing_held: s(self.held),
+            standing_held_uncued: s(self.held_uncued),
+            light_cue: self.cue as f64 / n,
+            standing_held_cued: [
+                (self.held[0] - self.held_uncued[0]) as f64 / self.cue.max(1) as f64,
+                (self.held[1] - self.held_uncued[1]) as f64 / self.cue.max(1) as f64,
+            ],
+            expert_standing: self.standing as f64 / n,
+            expert_starts: self.starts as f64 / n,
+        }
+    }
+}
+
+/// Where a predictor puts an agent it says is absent (no logged pose): far from any ego.
+const ABSENT: f32 = 1.0e4;
+
+/// The logged agent futures of sample `b` as a [B, N, T, 3] prediction buffer (other samples'
+/// slots absent), each agent standing at the present (< 0.5 m/s) held at its present pose when
+/// `hold_standing`; an agent without a logged pose at a step is absent there ([`ABSENT`]).
+fn logged_agents(batch: &Batch, b: usize, d: &Dims, hold_standing: bool) -> Vec<f32> {
+    let mut out = vec![ABSENT; batch.size * d.n * d.t * 3];
+    for i in 0..d.n {
+        let slot = b * d.n + i;
+        if !batch.agents_mask[slot * d.h1 + d.h1 - 1] {
+            continue;
+        }
+        let a = (slot * d.h1 + d.h1 - 1) * D_A;
+        let now = &batch.agents[a..a + 6];
+        let held = hold_standing && now[4].hypot(now[5]) < 0.5;
+        for t in 0..d.t {
+            let p = (slot * d.t + t) * 3;
+            if held {
+                out[p..p + 3].copy_from_slice(&[now[0], now[1], now[3].atan2(now[2])]);
+            } else if batch.agents_future_mask[slot * d.t + t] {
+                out[p..p + 3].copy_from_slice(&batch.agents_future[p..p + 3]);
+            }
+        }
+    }
+    out
+}
+
+/// Whether sample `b`'s present map announces a start: a lane or connector showing yellow
+/// (the phase before another's green: in the generated signal plans a conflicting movement's
+/// yellow precedes the waiting one's green by its yellow and all-red time), or one on the
+/// route showing green (the ego's own movement already released).
+fn light_cue(batch: &Batch, b: usize, d: &Dims) -> bool {
+    use carp_cache::batch::D_M;
+    (0..d.m).any(|m| {
+        if !batch.map_lanes_mask[b * d.m + m] {
+            return false;
+        }
+        let o = (b * d.m + m) * 3 * d.np * D_M;
+        let (light, on_route) = (batch.map_lanes[o + 6], batch.map_lanes[o + 7]);
+        light == 1.0 || (light == 0.0 && on_route == 1.0)
+    })
 }
 
 /// The rule selector's variants the report scores: (name, at-fault-only gate, horizon s; a
@@ -353,6 +613,9 @@ struct Acc {
     expert_breakdown: OverlapBreakdown,
     expert_logged: usize,
     expert_fault: usize,
+    /// Samples with a light cue ([`light_cue`]), and of those the ones whose expert overlaps a
+    /// predicted agent (any, at fault).
+    expert_cued: [usize; 3],
     /// Samples whose expert future overlaps constant-velocity agents (any, at fault).
     expert_cv: [usize; 2],
     expert_off: usize,
@@ -371,6 +634,7 @@ struct Acc {
     agents_model: Option<AgentErrors>,
     agents_cv: Option<AgentErrors>,
     selector: SelectorStats,
+    baselines: BaselineCounts,
 }
 
 /// (ADE, FDE) of `traj` ([steps, 3]) against the valid ground-truth steps.
@@ -510,10 +774,6 @@ impl Acc {
             // Constant velocity from the present ego state (anchor frame).
             let o = (b * d.h1 + d.h1 - 1) * D_A;
             let (vx, vy) = (batch.ego_history[o + 4], batch.ego_history[o + 5]);
-            if vx.hypot(vy) < 0.5 {
-                self.ego_still[0] += 1;
-                self.ego_still[1] += stays_standing(batch, b, d) as usize;
-            }
             let cv: Vec<f32> = (0..steps)
                 .flat_map(|t| {
                     let s = (t + 1) as f32 * dt;
@@ -563,21 +823,80 @@ impl Acc {
                     }
                 }
             }
-            let ec = expert_collisions(batch, b, d, &out.agents, (el, ew), dt, drivable);
-            self.expert_pred += ec.predicted as usize;
-            if let Some(f) = &ec.first_predicted {
-                self.expert_breakdown.add(f, d.t);
-            }
-            self.expert_logged += ec.logged as usize;
-            self.expert_fault += ec.predicted_at_fault as usize;
-            let ecv = expert_collisions(batch, b, d, &cv_agents, (el, ew), dt, drivable);
-            self.expert_cv[0] += ecv.predicted as usize;
-            self.expert_cv[1] += ecv.predicted_at_fault as usize;
-            self.expert_off += ec.offroad as usize;
-            self.expert_red += ec.runs_red as usize;
+            self.add_expert(batch, b, d, &out.agents, &cv_agents, dt, drivable);
             self.coll.push(coll as f64 / k as f64);
             self.off.push(off as f64 / k as f64);
         }
+    }
+
+    /// The transition model alone (`--transition-only`): its agents `agents` ([B, N, T, 3]) and
+    /// constant-velocity agents against the log, and the expert's overlaps with each.
+    fn add_transition(
+        &mut self,
+        batch: &Batch,
+        d: &Dims,
+        agents: &[f32],
+        dt: f32,
+        drivable: carp_train::rewards::DrivableFn<'_>,
+    ) {
+        let dims = (d.n, d.h1, d.t);
+        let at: Vec<usize> = [1.0f32, 3.0, 8.0]
+            .iter()
+            .map(|s| ((s / dt).round() as usize).max(1) - 1)
+            .collect();
+        let model = self
+            .agents_model
+            .get_or_insert_with(|| AgentErrors::new(&at));
+        add_agent_errors(model, batch, agents, dims);
+        let cv_agents = constant_velocity_agents(batch, dims, dt);
+        let cva = self.agents_cv.get_or_insert_with(|| AgentErrors::new(&at));
+        add_agent_errors(cva, batch, &cv_agents, dims);
+        for b in 0..batch.size {
+            if !(0..d.t).any(|t| batch.ego_future_mask[b * d.t + t]) {
+                continue;
+            }
+            self.n += 1;
+            self.add_expert(batch, b, d, agents, &cv_agents, dt, drivable);
+        }
+    }
+
+    /// Sample `b`'s expert future against the predicted agents `agents`, constant-velocity
+    /// agents `cv_agents` and the log baselines; the drivable and red-light checks of it.
+    #[allow(clippy::too_many_arguments)]
+    fn add_expert(
+        &mut self,
+        batch: &Batch,
+        b: usize,
+        d: &Dims,
+        agents: &[f32],
+        cv_agents: &[f32],
+        dt: f32,
+        drivable: carp_train::rewards::DrivableFn<'_>,
+    ) {
+        let o = (b * d.h1 + d.h1 - 1) * D_A;
+        if batch.ego_history[o + 4].hypot(batch.ego_history[o + 5]) < 0.5 {
+            self.ego_still[0] += 1;
+            self.ego_still[1] += stays_standing(batch, b, d) as usize;
+        }
+        let (el, ew) = ego_size(batch, b, d.h1);
+        let ec = expert_collisions(batch, b, d, agents, (el, ew), dt, drivable);
+        self.expert_pred += ec.predicted as usize;
+        if let Some(f) = &ec.first_predicted {
+            self.expert_breakdown.add(f, d.t);
+        }
+        self.expert_logged += ec.logged as usize;
+        self.expert_fault += ec.predicted_at_fault as usize;
+        if light_cue(batch, b, d) {
+            self.expert_cued[0] += 1;
+            self.expert_cued[1] += ec.predicted as usize;
+            self.expert_cued[2] += ec.predicted_at_fault as usize;
+        }
+        let cv_before = self.baselines.cv;
+        self.baselines.add(batch, b, d, cv_agents, dt, drivable);
+        self.expert_cv[0] += self.baselines.cv[0] - cv_before[0];
+        self.expert_cv[1] += self.baselines.cv[1] - cv_before[1];
+        self.expert_off += ec.offroad as usize;
+        self.expert_red += ec.runs_red as usize;
     }
 
     fn report(&self) -> OpenLoopReport {
@@ -607,6 +926,11 @@ impl Acc {
             expert_overlap_breakdown: self.expert_breakdown.clone(),
             expert_collision_predicted_at_fault: self.expert_fault as f64 / n,
             expert_collision_cv: [self.expert_cv[0] as f64 / n, self.expert_cv[1] as f64 / n],
+            expert_overlap_baselines: self.baselines.report(),
+            expert_collision_predicted_cued: [
+                self.expert_cued[1] as f64 / self.expert_cued[0].max(1) as f64,
+                self.expert_cued[2] as f64 / self.expert_cued[0].max(1) as f64,
+            ],
             expert_offroad: self.expert_off as f64 / n,
             expert_standing_at_present: [
                 self.ego_still[0] as f64 / n,
@@ -1206,5 +1530,203 @@ mod tests {
         assert!(!expert_collisions(&batch, 0, &d, &pred, (el, ew), 1.0, &narrow).offroad);
         batch.ego_future[(d.t - 1) * 3 + 1] = 1.2;
         assert!(expert_collisions(&batch, 0, &d, &pred, (el, ew), 1.0, &narrow).offroad);
+    }
+
+    /// The case's batch with agent 0 standing at (8.5, 0) (4 x 2, facing +x) and driving off
+    /// at 3 m a step in the log, agent 1 moving 20 m to the side and unlogged at step 1, and
+    /// every lane red and off the route (no light cue).
+    fn standing_leader_batch() -> (Batch, Dims) {
+        let (_, mut batch) = case([0.1, 0.5, 0.1, 0.1, 0.1, 0.1], 1);
+        let d = Dims::from_config(&carp_train::testkit::tiny_features());
+        for (i, (x, vx)) in [(8.5f32, 0.0f32), (0.0, 2.0)].into_iter().enumerate() {
+            batch.agents_mask[i * d.h1 + d.h1 - 1] = true;
+            let a = (i * d.h1 + d.h1 - 1) * D_A;
+            batch.agents[a..a + 8].copy_from_slice(&[
+                x,
+                20.0 * i as f32,
+                1.0,
+                0.0,
+                vx,
+                0.0,
+                4.0,
+                2.0,
+            ]);
+            for t in 0..d.t {
+                let p = (i * d.t + t) * 3;
+                let go = if i == 0 { 3.0 } else { vx };
+                batch.agents_future[p..p + 3].copy_from_slice(&[
+                    x + go * (t + 1) as f32,
+                    20.0 * i as f32,
+                    0.0,
+                ]);
+                batch.agents_future_mask[i * d.t + t] = !(i == 1 && t == 1);
+            }
+        }
+        for point in batch.map_lanes.chunks_exact_mut(carp_cache::batch::D_M) {
+            point[6] = 2.0;
+            point[7] = 0.0;
+        }
+        (batch, d)
+    }
+
+    #[test]
+    fn logged_agents_hold_the_standing_ones_by_hand() {
+        let (batch, d) = standing_leader_batch();
+        let pose = |v: &[f32], i: usize, t: usize| {
+            let p = (i * d.t + t) * 3;
+            [v[p], v[p + 1], v[p + 2]]
+        };
+        let logged = logged_agents(&batch, 0, &d, false);
+        let held = logged_agents(&batch, 0, &d, true);
+        for t in 0..d.t {
+            assert_eq!(pose(&logged, 0, t), [8.5 + 3.0 * (t + 1) as f32, 0.0, 0.0]);
+            assert_eq!(pose(&held, 0, t), [8.5, 0.0, 0.0]);
+            // The moving agent is its log in both; absent where unlogged.
+            let want = if t == 1 {
+                [ABSENT; 3]
+            } else {
+                [2.0 * (t + 1) as f32, 20.0, 0.0]
+            };
+            assert_eq!(pose(&logged, 1, t), want);
+            assert_eq!(pose(&held, 1, t), want);
+            // Slots not present at the present frame are absent.
+            assert_eq!(pose(&logged, 2, t), [ABSENT; 3]);
+        }
+        // Standing = under 0.5 m/s at the present frame.
+        let mut batch = batch;
+        let a = (d.h1 - 1) * D_A;
+        batch.agents[a + 4] = 0.3;
+        batch.agents[a + 5] = 0.3;
+        assert_eq!(
+            pose(&logged_agents(&batch, 0, &d, true), 0, 3),
+            [8.5, 0.0, 0.0]
+        );
+        batch.agents[a + 4] = 0.4;
+        let moving = logged_agents(&batch, 0, &d, true);
+        assert_eq!(pose(&moving, 0, 3), [8.5 + 12.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn overlap_baselines_by_hand() {
+        let (mut batch, d) = standing_leader_batch();
+        let all = |_: &Batch, _: usize, _: f32, _: f32| true;
+        let dims = (d.n, d.h1, d.t);
+        let score = |batch: &Batch| {
+            let mut c = BaselineCounts::default();
+            let cv = constant_velocity_agents(batch, dims, 1.0);
+            c.add(batch, 0, &d, &cv, 1.0, &all);
+            c.report()
+        };
+        // The expert's front reaches 4 + 3.461 > 6.5 (the held leader's rear) at the last step:
+        // constant velocity and the held log keep the leader there (a stopped track ahead of a
+        // moving ego: at fault); its log drove off. No cue, so the uncued hold holds too.
+        let r = score(&batch);
+        assert_eq!(r.samples, 1);
+        assert_eq!(r.standing_held_cued, [0.0, 0.0]);
+        assert_eq!(r.constant_velocity, [1.0, 1.0]);
+        assert_eq!(r.logged, [0.0, 0.0]);
+        assert_eq!(r.standing_held, [1.0, 1.0]);
+        assert_eq!(r.standing_held_uncued, [1.0, 1.0]);
+        assert_eq!(r.light_cue, 0.0);
+        assert_eq!((r.expert_standing, r.expert_starts), (0.0, 0.0));
+        // A lane's green off the route is no cue; on the route it is; so is a yellow anywhere.
+        let lane = 3 * d.np * carp_cache::batch::D_M;
+        batch.map_lanes[6] = 0.0;
+        assert_eq!(score(&batch).light_cue, 0.0);
+        batch.map_lanes[7] = 1.0;
+        assert_eq!(score(&batch).light_cue, 1.0);
+        assert_eq!(score(&batch).standing_held_uncued, [0.0, 0.0]);
+        batch.map_lanes[6] = 2.0;
+        batch.map_lanes[lane + 6] = 1.0;
+        let r = score(&batch);
+        assert_eq!((r.light_cue, r.standing_held_uncued), (1.0, [0.0, 0.0]));
+        assert_eq!(
+            (r.standing_held, r.standing_held_cued),
+            ([1.0, 1.0], [1.0, 1.0])
+        );
+        // ... unless that lane is padding.
+        batch.map_lanes_mask[1] = false;
+        assert_eq!(score(&batch).light_cue, 0.0);
+        // An expert standing at the present that moves 2 m or more within its future starts.
+        let o = (d.h1 - 1) * D_A;
+        batch.ego_history[o + 4] = 0.3;
+        batch.ego_history[o + 5] = 0.0;
+        let r = score(&batch);
+        assert_eq!((r.expert_standing, r.expert_starts), (1.0, 1.0));
+        for t in 0..d.t {
+            batch.ego_future[t * 3] = 0.5;
+        }
+        assert_eq!(score(&batch).expert_starts, 0.0);
+        // No valid expert future: not scored.
+        batch.ego_future_mask.iter_mut().for_each(|m| *m = false);
+        assert_eq!(score(&batch).samples, 0);
+    }
+
+    #[test]
+    fn transition_only_counts_as_the_full_evaluation() {
+        let (batch, d) = standing_leader_batch();
+        let cfg = TrainConfig {
+            features: carp_train::testkit::tiny_features(),
+            ..Default::default()
+        };
+        let all = |_: &Batch, _: usize, _: f32, _: f32| true;
+        // Predictions: the leader held, the other agent 1 m a step too fast.
+        let mut agents = logged_agents(&batch, 0, &d, true);
+        for t in 0..d.t {
+            agents[(d.t + t) * 3] = 3.0 * (t + 1) as f32;
+        }
+        let mut candidates = vec![];
+        for _ in 0..6 {
+            for t in 0..4 {
+                candidates.extend_from_slice(&[(t + 1) as f32, 0.0, 0.0]);
+            }
+        }
+        let out = PlanOutput {
+            candidates: candidates.clone(),
+            mode_probs: vec![1.0 / 6.0; 6],
+            agents: agents.clone(),
+            selections: vec![Selection {
+                index: Some(0),
+                trajectory: candidates[..12].to_vec(),
+                scores: vec![0.0; 6],
+                safe: vec![true; 6],
+            }],
+            num_modes: 6,
+            steps: 4,
+        };
+        let mut full = Acc::default();
+        full.add(&batch, &d, &cfg, &out, &all);
+        let mut only = Acc::default();
+        only.add_transition(&batch, &d, &agents, 1.0, &all);
+        let (f, o) = (full.report(), only.report());
+        assert_eq!(f.samples, 1);
+        assert_eq!(o.samples, 1);
+        assert_eq!(o.expert_collision_predicted, 1.0);
+        for (a, b) in [
+            (f.expert_collision_predicted, o.expert_collision_predicted),
+            (
+                f.expert_collision_predicted_at_fault,
+                o.expert_collision_predicted_at_fault,
+            ),
+            (f.expert_collision_logged, o.expert_collision_logged),
+            (
+                f.expert_standing_at_present[0],
+                o.expert_standing_at_present[0],
+            ),
+        ] {
+            assert_eq!(a, b);
+        }
+        assert_eq!(f.expert_collision_cv, o.expert_collision_cv);
+        assert_eq!(f.expert_overlap_breakdown, o.expert_overlap_breakdown);
+        assert_eq!(f.expert_overlap_baselines, o.expert_overlap_baselines);
+        assert_eq!(
+            f.expert_collision_predicted_cued,
+            o.expert_collision_predicted_cued
+        );
+        assert_eq!(f.agents_scored, o.agents_scored);
+        for (a, b) in f.transition_agents.iter().zip(&o.transition_agents) {
+            assert!(a == b || (a.is_nan() && b.is_nan()));
+        }
+        assert!(o.transition_agents[0] > 0.0);
     }
 }

@@ -63,6 +63,17 @@ pub struct ModelConfig {
     /// Upper clamp of the policy log-std (raw; 0 = at most one action unit: 5 m, 1 m, 0.2 rad per
     /// step). Not in the paper; with 2, PPO let the std drift up until the sampled rollouts collapsed.
     pub log_std_max: f64,
+    /// Give the lane encoders each lane's traffic light also as three indicators (green,
+    /// yellow, red) beside the stored code (0 green, 1 yellow, 2 red, 3 unknown), which a
+    /// linear layer otherwise reads as a magnitude with yellow between green and red. Every
+    /// backbone of the planner, the transition model's included, so stage 2 must match stage 1.
+    /// Not in the paper (`docs/planner-diagnostics.md`, "Light cues").
+    #[serde(skip_serializing_if = "is_false")]
+    pub light_one_hot: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn is_zero_f64(x: &f64) -> bool {
@@ -95,6 +106,7 @@ impl Default for ModelConfig {
             ff_mult: 4,
             log_std_min: -5.0,
             log_std_max: 0.0,
+            light_one_hot: false,
         }
     }
 }
@@ -512,6 +524,18 @@ mod tests {
         assert_ne!(c.hash_hex(), before);
         let back = TrainConfig::from_yaml(&c.to_yaml(), "t").unwrap();
         assert_eq!(back.model.transition_layers, 2);
+    }
+
+    #[test]
+    fn light_one_hot_is_off_by_default_and_leaves_old_hashes_alone() {
+        let mut c = TrainConfig::default();
+        assert!(!c.model.light_one_hot);
+        assert!(!c.to_yaml().contains("light_one_hot"));
+        let before = c.hash_hex();
+        c.model.light_one_hot = true;
+        assert_ne!(c.hash_hex(), before);
+        let back = TrainConfig::from_yaml(&c.to_yaml(), "t").unwrap();
+        assert!(back.model.light_one_hot);
     }
 
     #[test]

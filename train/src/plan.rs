@@ -31,6 +31,19 @@ pub struct PlanOutput {
     pub steps: usize,
 }
 
+/// The transition model's predicted agents [B, N, T, 3] (anchor frame) for `batch`, in
+/// inference mode: what [`plan`] computes first, alone (`carp eval open-loop --transition-only`).
+pub fn predict_agents(
+    planner: &Planner,
+    batch: &Batch,
+    cfg: &TrainConfig,
+    dev: &Device,
+) -> Result<Vec<f32>> {
+    let d = Dims::from_config(&cfg.features);
+    let bt = BatchTensors::from_batch(batch, &d, &dev.clone().without_autodiff())?;
+    Ok(to_vec(planner.valid().transition.forward(&bt)))
+}
+
 /// Plans every sample of `batch` with `planner` (switched to inference mode) on `dev`.
 pub fn plan(
     planner: &Planner,

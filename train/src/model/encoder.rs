@@ -22,18 +22,52 @@ pub struct Encoders {
     pub polygon: PointNet,
     /// Routes (D_M per point).
     pub route: PointNet,
+    /// Lane points also carry their light as green / yellow / red indicators
+    /// (`model.light_one_hot`).
+    #[module(skip)]
+    pub light_one_hot: bool,
 }
 
+/// Channel of the traffic light code in a map point (the first of a lane point's three
+/// D_M blocks: centre, left, right all carry the lane's code).
+const LIGHT_CHANNEL: usize = 6;
+
 impl Encoders {
-    /// Encoders of width `d`.
-    pub fn new(d: usize, dev: &Device) -> Self {
+    /// Encoders of width `d`; `light_one_hot` widens the lane points by three indicators.
+    pub fn new(d: usize, light_one_hot: bool, dev: &Device) -> Self {
+        let lane_in = 3 * D_M + if light_one_hot { 3 } else { 0 };
         Self {
             agent: PointNet::new(D_A, d, dev),
-            lane: PointNet::new(3 * D_M, d, dev),
+            lane: PointNet::new(lane_in, d, dev),
             polygon: PointNet::new(D_M, d, dev),
             route: PointNet::new(D_M, d, dev),
+            light_one_hot,
         }
     }
+
+    /// The lane PointNet on lane points `x` [B, E, P, 3 D_M] with validity `valid` [B, E, P],
+    /// appending the light indicators when configured.
+    pub fn lanes(&self, x: Tensor<4>, valid: Tensor<3>) -> (Tensor<3>, Tensor<2>) {
+        let x = if self.light_one_hot {
+            light_indicators(x)
+        } else {
+            x
+        };
+        self.lane.forward(x, valid)
+    }
+}
+
+/// `x` [B, E, P, 3 D_M] with three channels appended: light code == 0, 1, 2 (green, yellow,
+/// red) as 1 / 0 (unknown = 3 and padding's 0 codes are told apart by the validity mask).
+pub fn light_indicators(x: Tensor<4>) -> Tensor<4> {
+    let [b, e, p, _] = x.dims();
+    let code = x
+        .clone()
+        .slice([0..b, 0..e, 0..p, LIGHT_CHANNEL..LIGHT_CHANNEL + 1]);
+    let ind: Vec<Tensor<4>> = (0..3)
+        .map(|k| code.clone().equal_elem(k as f32).float())
+        .collect();
+    Tensor::cat(std::iter::once(x).chain(ind).collect(), 3)
 }
 
 /// Encoded s_0: fused tokens [B, 1 + N + S + M + P, D] (ego first) and the padding mask
@@ -74,7 +108,7 @@ impl Backbone {
     /// New backbone with `layers` encoder layers (the transition model's may differ).
     pub fn with_layers(cfg: &TrainConfig, layers: usize, dev: &Device) -> Self {
         Self {
-            enc: Encoders::new(cfg.model.d_model, dev),
+            enc: Encoders::new(cfg.model.d_model, cfg.model.light_one_hot, dev),
             fusion: encoder_config(cfg, layers).init(dev),
         }
     }
@@ -113,8 +147,7 @@ impl Backbone {
         );
         let (ln_f, ln_v) = self
             .enc
-            .lane
-            .forward(bt.lanes.clone(), bt.lanes_point_valid.clone());
+            .lanes(bt.lanes.clone(), bt.lanes_point_valid.clone());
         let (pg_f, pg_v) = self
             .enc
             .polygon
@@ -124,5 +157,55 @@ impl Backbone {
         let pad = valid.lower_elem(0.5);
         let tokens = super::layers::encode(&self.fusion, tokens, Some(pad.clone()));
         SceneTokens { tokens, pad }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tensors::{tn, to_vec};
+
+    #[test]
+    fn light_indicators_by_hand() {
+        let dev = Device::flex();
+        // One element, four points whose centre blocks carry codes 0, 1, 2, 3 (green, yellow,
+        // red, unknown); the other channels are their index, to see that they pass unchanged.
+        let mut v = vec![];
+        for code in 0..4 {
+            for ch in 0..3 * D_M {
+                v.push(if ch == LIGHT_CHANNEL {
+                    code as f32
+                } else {
+                    ch as f32 + 0.5
+                });
+            }
+        }
+        let x = tn(&v, [1, 1, 4, 3 * D_M], &dev);
+        let out = to_vec(light_indicators(x));
+        let w = 3 * D_M + 3;
+        assert_eq!(out.len(), 4 * w);
+        for (code, point) in out.chunks_exact(w).enumerate() {
+            assert_eq!(&point[..3 * D_M], &v[code * 3 * D_M..(code + 1) * 3 * D_M]);
+            let want: Vec<f32> = (0..3).map(|k| (k == code) as u8 as f32).collect();
+            assert_eq!(&point[3 * D_M..], want.as_slice(), "code {code}");
+        }
+    }
+
+    #[test]
+    fn light_one_hot_widens_the_lane_encoder_only() {
+        let dev = Device::flex();
+        let x = tn(&vec![1.0; 2 * 3 * 3 * D_M], [1, 2, 3, 3 * D_M], &dev);
+        let valid = tn(&[1.0; 6], [1, 2, 3], &dev);
+        for on in [false, true] {
+            let enc = Encoders::new(8, on, &dev);
+            let (f, e) = enc.lanes(x.clone(), valid.clone());
+            assert_eq!(f.dims(), [1, 2, 8]);
+            assert_eq!(to_vec(e), vec![1.0, 1.0]);
+            let weights = |p: &PointNet| p.num_params();
+            let extra = weights(&enc.lane) - weights(&Encoders::new(8, false, &dev).lane);
+            // Three more input channels: 3 x 8 more first-layer weights.
+            assert_eq!(extra, if on { 24 } else { 0 });
+            assert_eq!(weights(&enc.polygon), (D_M * 8 + 8) + 2 * 8 + (8 * 8 + 8));
+        }
     }
 }

@@ -122,7 +122,7 @@ impl Generator {
         let enc = &bb.enc;
         let (ego_f, ego_v) = enc.agent.forward(tok.ego.0, tok.ego.1);
         let (ag_f, ag_v) = enc.agent.forward(tok.agents.0, tok.agents.1);
-        let (ln_f, ln_v) = enc.lane.forward(tok.lanes.0, tok.lanes.1);
+        let (ln_f, ln_v) = enc.lanes(tok.lanes.0, tok.lanes.1);
         let (pg_f, pg_v) = enc.polygon.forward(tok.polys.0, tok.polys.1);
         let d = ego_f.dims()[2];
         let memory = Tensor::cat(vec![ego_f, ag_f, ln_f, pg_f], 1);
