@@ -4,7 +4,8 @@
 # ablation from the same IL planner) on training logs, then
 # evaluate expert, constant velocity, IDM, IL and RL on scenarios of *held-out* logs (another
 # synth seed: other logs on the same map): closed loop (CLS-NR, devkit-exact metrics), open loop
-# (devkit OLS) and carp's open-loop ADE on the held-out cache. Writes OUT/results.md.
+# (devkit OLS) and carp's open-loop ADE on the held-out cache, and the transition model alone on every
+# held-out sample (its expert-overlap rate against floors built from the log). Writes OUT/results.md.
 #
 # Usage: scripts/reproduce-cpu.sh [OUT]   (default out/reproduce-cpu; reruns resume)
 # Env (defaults = the recipe): TRAIN_LOGS=24 EVAL_LOGS=12 MINUTES=3 TM_STEPS=6400 RL_STEPS=400
@@ -74,6 +75,7 @@ sed "s/^  max_steps: .*/  max_steps: $TM_STEPS/" configs/train/cpu-transition.ya
 "$CARP" train --config "$OUT/transition.yaml" --cache "$OUT/train/cache" --out "$OUT/run-tm"
 stamp "transition"
 TM="$OUT/run-tm/checkpoints/$(cat "$OUT/run-tm/checkpoints/latest")"
+TM_RUN="$OUT/run-tm"
 if [ "$TM_RESTART" -gt 0 ]; then
   echo "== train: transition model, warm restart ($TM_RESTART steps from $TM, fresh optimiser and schedule)"
   sed -e "s/^  max_steps: .*/  max_steps: $TM_RESTART/" -e "s|^training:|training:\n  init_from: $TM|" \
@@ -81,6 +83,7 @@ if [ "$TM_RESTART" -gt 0 ]; then
   "$CARP" train --config "$OUT/transition-restart.yaml" --cache "$OUT/train/cache" --out "$OUT/run-tm-restart"
   stamp "transition restart"
   TM="$OUT/run-tm-restart/checkpoints/$(cat "$OUT/run-tm-restart/checkpoints/latest")"
+  TM_RUN="$OUT/run-tm-restart"
 fi
 echo "== train: IL planner ($IL_EPOCHS epochs) on the frozen transition model"
 sed -e "s/^  epochs: .*/  epochs: $IL_EPOCHS/" -e "s|^training:|training:\n  init_from: $TM|" \
@@ -160,6 +163,9 @@ if [ "$fail" = 1 ]; then
   exit 1
 fi
 stamp "eval"
+echo "== the transition model alone on every held-out sample (seconds)"
+"$CARP" eval open-loop --run "$TM_RUN" --cache "$EV/cache" --val-every 1 --max-batches 1000000 \
+  --transition-only --json-out "$OUT/transition-all.json" > "$OUT/transition-all.txt"
 
 echo "== results"
 {
@@ -212,6 +218,24 @@ print(
 )
 PY
   done
+  echo
+  echo "The transition model ($(basename "$TM_RUN")) alone on all held-out samples: how often the logged expert's"
+  echo "future overlaps predicted agents, against predictions made from the log (docs/planner-diagnostics.md,"
+  echo "\"floors built from the log\"; 'standing held' never foresees a standing car's start):"
+  echo
+  python3 - "$OUT/transition-all.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+b = d["expert_overlap_baselines"]
+pct = lambda v: f"{100 * v[0]:.1f} % ({100 * v[1]:.1f} %)"
+print(f"| predictor ({d['samples']} samples) | expert overlaps (at fault) | agent ADE / FDE m |")
+print("|---|---|---|")
+print(f"| transition model | {pct([d['expert_collision_predicted'], d['expert_collision_predicted_at_fault']])} | "
+      f"{d['transition_agents'][0]:.3f} / {d['transition_agents'][1]:.3f} |")
+print(f"| constant-velocity agents | {pct(b['constant_velocity'])} | {d['cv_agents'][0]:.3f} / {d['cv_agents'][1]:.3f} |")
+print(f"| log, standing agents held | {pct(b['standing_held'])} | |")
+print(f"| log, held only without a light cue ({100 * b['light_cue']:.1f} % cued) | {pct(b['standing_held_uncued'])} | |")
+PY
   echo
   echo "Paired CLS-NR differences over the same scenarios (bootstrap 95 % interval; 0 inside = not significant):"
   echo
