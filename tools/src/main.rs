@@ -10,6 +10,7 @@ mod cmd_ingest;
 mod cmd_synth;
 mod cmd_train;
 mod device_check;
+mod malloc_tune;
 mod model_planner;
 mod progress;
 mod render;
@@ -60,6 +61,7 @@ fn main() {
         )
         .with_writer(std::io::stderr)
         .init();
+    malloc_tune::tune();
     if let Err(e) = run(Cli::parse()) {
         eprintln!("error: {e:#}");
         std::process::exit(1);

@@ -70,6 +70,12 @@ pub struct ModelConfig {
     /// Not in the paper (`docs/planner-diagnostics.md`, "Light cues").
     #[serde(skip_serializing_if = "is_false")]
     pub light_one_hot: bool,
+    /// The transition model's agent points also carry each agent's light ahead and the scene's
+    /// yellow cue ([`crate::agent_light`]), so it need not learn which light governs which agent
+    /// through attention. Changes the transition model's shapes, so stage 2 must match stage 1.
+    /// Not in the paper (`docs/planner-diagnostics.md`).
+    #[serde(skip_serializing_if = "is_false")]
+    pub agent_light: bool,
 }
 
 fn is_false(b: &bool) -> bool {
@@ -107,6 +113,7 @@ impl Default for ModelConfig {
             log_std_min: -5.0,
             log_std_max: 0.0,
             light_one_hot: false,
+            agent_light: false,
         }
     }
 }
@@ -536,6 +543,18 @@ mod tests {
         assert_ne!(c.hash_hex(), before);
         let back = TrainConfig::from_yaml(&c.to_yaml(), "t").unwrap();
         assert!(back.model.light_one_hot);
+    }
+
+    #[test]
+    fn agent_light_is_off_by_default_and_leaves_old_hashes_alone() {
+        let mut c = TrainConfig::default();
+        assert!(!c.model.agent_light);
+        assert!(!c.to_yaml().contains("agent_light"));
+        let before = c.hash_hex();
+        c.model.agent_light = true;
+        assert_ne!(c.hash_hex(), before);
+        let back = TrainConfig::from_yaml(&c.to_yaml(), "t").unwrap();
+        assert!(back.model.agent_light);
     }
 
     #[test]

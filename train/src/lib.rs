@@ -2,6 +2,7 @@
 //! transition model, mode selector, autoregressive generator with the invariant-view module,
 //! rule-augmented selector, imitation and PPO training, checkpoints and metrics.
 
+pub mod agent_light;
 pub mod augment;
 pub mod checkpoint;
 pub mod config;

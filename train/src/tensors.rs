@@ -70,6 +70,9 @@ pub struct BatchTensors {
     pub agents: Tensor<4>,
     /// [B, N, H1] float 0/1.
     pub agents_valid: Tensor<3>,
+    /// [B, N, agent_light::CHANNELS]: each agent's light ahead at the present
+    /// ([`crate::agent_light`]; read only by a transition model with `model.agent_light`).
+    pub agents_light: Tensor<3>,
     /// [B, N, T, 3]
     pub agents_future: Tensor<4>,
     /// [B, N, T] float 0/1.
@@ -226,6 +229,11 @@ impl BatchTensors {
             ego_future_valid: tn(&f01(&batch.ego_future_mask), [b, d.t], dev),
             agents: tn(&batch.agents, [b, d.n, d.h1, D_A], dev),
             agents_valid: tn(&f01(&batch.agents_mask), [b, d.n, d.h1], dev),
+            agents_light: tn(
+                &crate::agent_light::agent_lights(batch, d),
+                [b, d.n, crate::agent_light::CHANNELS],
+                dev,
+            ),
             agents_future: tn(&batch.agents_future, [b, d.n, d.t, 3], dev),
             agents_future_valid: tn(&f01(&batch.agents_future_mask), [b, d.n, d.t], dev),
             static_objects: tn(&batch.static_objects, [b, d.s, D_A], dev),
@@ -259,6 +267,7 @@ impl BatchTensors {
             ego_future_valid: nw(&self.ego_future_valid, s, n),
             agents: nw(&self.agents, s, n),
             agents_valid: nw(&self.agents_valid, s, n),
+            agents_light: nw(&self.agents_light, s, n),
             agents_future: nw(&self.agents_future, s, n),
             agents_future_valid: nw(&self.agents_future_valid, s, n),
             static_objects: nw(&self.static_objects, s, n),

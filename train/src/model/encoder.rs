@@ -8,6 +8,7 @@ use burn::tensor::{Bool, Device, Tensor};
 use carp_cache::batch::{D_A, D_M};
 
 use super::pointnet::PointNet;
+use crate::agent_light::CHANNELS as AGENT_LIGHT;
 use crate::config::TrainConfig;
 use crate::tensors::BatchTensors;
 
@@ -26,6 +27,10 @@ pub struct Encoders {
     /// (`model.light_one_hot`).
     #[module(skip)]
     pub light_one_hot: bool,
+    /// Agent points also carry each agent's light ahead ([`crate::agent_light`]; the ego and
+    /// static objects get zeros there): the transition model's `model.agent_light`.
+    #[module(skip)]
+    pub agent_light: bool,
 }
 
 /// Channel of the traffic light code in a map point (the first of a lane point's three
@@ -35,13 +40,26 @@ const LIGHT_CHANNEL: usize = 6;
 impl Encoders {
     /// Encoders of width `d`; `light_one_hot` widens the lane points by three indicators.
     pub fn new(d: usize, light_one_hot: bool, dev: &Device) -> Self {
+        Self::with_agent_light(d, light_one_hot, false, dev)
+    }
+
+    /// [`Self::new`], with `agent_light` widening the agent points by
+    /// [`crate::agent_light::CHANNELS`].
+    pub fn with_agent_light(
+        d: usize,
+        light_one_hot: bool,
+        agent_light: bool,
+        dev: &Device,
+    ) -> Self {
         let lane_in = 3 * D_M + if light_one_hot { 3 } else { 0 };
+        let agent_in = D_A + if agent_light { AGENT_LIGHT } else { 0 };
         Self {
-            agent: PointNet::new(D_A, d, dev),
+            agent: PointNet::new(agent_in, d, dev),
             lane: PointNet::new(lane_in, d, dev),
             polygon: PointNet::new(D_M, d, dev),
             route: PointNet::new(D_M, d, dev),
             light_one_hot,
+            agent_light,
         }
     }
 
@@ -107,8 +125,19 @@ impl Backbone {
 
     /// New backbone with `layers` encoder layers (the transition model's may differ).
     pub fn with_layers(cfg: &TrainConfig, layers: usize, dev: &Device) -> Self {
+        Self::with_options(cfg, layers, false, dev)
+    }
+
+    /// [`Self::with_layers`], the agent points widened by their light ahead when `agent_light`
+    /// (the transition model's `model.agent_light`).
+    pub fn with_options(cfg: &TrainConfig, layers: usize, agent_light: bool, dev: &Device) -> Self {
         Self {
-            enc: Encoders::new(cfg.model.d_model, cfg.model.light_one_hot, dev),
+            enc: Encoders::with_agent_light(
+                cfg.model.d_model,
+                cfg.model.light_one_hot,
+                agent_light,
+                dev,
+            ),
             fusion: encoder_config(cfg, layers).init(dev),
         }
     }
@@ -133,16 +162,29 @@ impl Backbone {
             let k2 = keep.reshape([b, 1]);
             ego_valid = ego_valid.clone() * k2.clone() + ego_valid * present * (k2.neg() + 1.0);
         }
+        let mut agents = bt.agents.clone();
+        let mut statics = bt.static_objects.clone();
+        if self.enc.agent_light {
+            // Each agent's light on every one of its history points; zeros for the others.
+            let [_, n, _, _] = agents.dims();
+            let s = statics.dims()[1];
+            let dev = agents.device();
+            let light =
+                bt.agents_light
+                    .clone()
+                    .unsqueeze_dim::<4>(2)
+                    .expand([b, n, h1, AGENT_LIGHT]);
+            agents = Tensor::cat(vec![agents, light], 3);
+            ego = Tensor::cat(vec![ego, Tensor::zeros([b, h1, AGENT_LIGHT], &dev)], 2);
+            statics = Tensor::cat(vec![statics, Tensor::zeros([b, s, AGENT_LIGHT], &dev)], 2);
+        }
         let (ego_f, ego_v) = self
             .enc
             .agent
             .forward(ego.unsqueeze_dim(1), ego_valid.unsqueeze_dim(1));
-        let (ag_f, ag_v) = self
-            .enc
-            .agent
-            .forward(bt.agents.clone(), bt.agents_valid.clone());
+        let (ag_f, ag_v) = self.enc.agent.forward(agents, bt.agents_valid.clone());
         let (st_f, st_v) = self.enc.agent.forward(
-            bt.static_objects.clone().unsqueeze_dim(2),
+            statics.unsqueeze_dim(2),
             bt.static_valid.clone().unsqueeze_dim(2),
         );
         let (ln_f, ln_v) = self
@@ -163,7 +205,7 @@ impl Backbone {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tensors::{tn, to_vec};
+    use crate::tensors::{BatchTensors, tn, to_vec};
 
     #[test]
     fn light_indicators_by_hand() {
@@ -206,6 +248,52 @@ mod tests {
             // Three more input channels: 3 x 8 more first-layer weights.
             assert_eq!(extra, if on { 24 } else { 0 });
             assert_eq!(weights(&enc.polygon), (D_M * 8 + 8) + 2 * 8 + (8 * 8 + 8));
+        }
+    }
+
+    #[test]
+    fn agent_light_reaches_the_transition_model_only() {
+        let _g = crate::testkit::rng_lock();
+        let dev = Device::flex();
+        let mut cfg = TrainConfig::default();
+        cfg.model.d_model = 16;
+        cfg.model.heads = 2;
+        cfg.model.layers = 1;
+        let d = carp_cache::Dims::from_config(&cfg.features);
+        let batch = crate::testkit::synthetic_batch(&cfg.features, 2, 3);
+        let bt = BatchTensors::from_batch(&batch, &d, &dev).unwrap();
+        // The same batch with every agent's light ahead changed.
+        let mut other = bt.clone();
+        other.agents_light = other.agents_light.clone().neg() + 1.0;
+        let agent_tokens = |bb: &Backbone, t: &BatchTensors| {
+            let n = t.agents.dims()[1];
+            to_vec(bb.encode(t, None).tokens.slice([0..2, 1..1 + n, 0..16]))
+        };
+        for on in [false, true] {
+            cfg.model.agent_light = on;
+            dev.seed(5);
+            let tm = crate::model::transition::TransitionModel::new(&cfg, &dev);
+            let planner_side = Backbone::new(&cfg, &dev);
+            // Only the transition model's agent encoder is widened (5 inputs x 16 weights).
+            let extra = tm.backbone.enc.agent.num_params() - planner_side.enc.agent.num_params();
+            assert_eq!(extra, if on { AGENT_LIGHT * 16 } else { 0 });
+            let (a, b) = (
+                agent_tokens(&tm.backbone, &bt),
+                agent_tokens(&tm.backbone, &other),
+            );
+            let moved = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
+            if on {
+                assert!(
+                    moved > 1e-4,
+                    "the light ahead does not reach the agent tokens"
+                );
+            } else {
+                assert_eq!(moved, 0.0, "without the flag the light ahead is not read");
+            }
         }
     }
 }

@@ -53,17 +53,22 @@ pub fn with_mask_stream<R>(seed: u64, f: impl FnOnce() -> R) -> R {
     out
 }
 
-/// Fills `v` with `n` scaled keep-mask values from `rng` (keep when a 32-bit draw falls below
-/// `threshold`, two draws per 64 random bits).
-fn fill_mask(rng: &mut Rng, v: &mut Vec<f32>, n: usize, threshold: u64, scale: f32) {
-    while v.len() < n {
+/// `n` scaled keep-mask values from `rng`: `scale` where a 32-bit draw falls below `threshold`,
+/// else 0, two draws per 64 random bits (low half first; an odd `n` uses the last draw's low
+/// half). Written pair by pair into a zeroed buffer (no per-element push).
+fn fill_mask(rng: &mut Rng, n: usize, threshold: u64, scale: f32) -> Vec<f32> {
+    let keep = |half: u64| if half < threshold { scale } else { 0.0 };
+    let mut v = vec![0.0f32; n];
+    let mut pairs = v.chunks_exact_mut(2);
+    for pair in &mut pairs {
         let bits = rng.next_u64();
-        for half in [bits & 0xffff_ffff, bits >> 32] {
-            if v.len() < n {
-                v.push(if half < threshold { scale } else { 0.0 });
-            }
-        }
+        pair[0] = keep(bits & 0xffff_ffff);
+        pair[1] = keep(bits >> 32);
     }
+    if let [last] = pairs.into_remainder() {
+        *last = keep(rng.next_u64() & 0xffff_ffff);
+    }
+    v
 }
 
 /// A scaled keep-mask shaped as `x`: each element `1 / keep` with probability `keep`, else 0, so
@@ -81,18 +86,16 @@ fn keep_mask<const D: usize>(x: &Tensor<D>, keep: f64) -> Tensor<D> {
     let n = shape.num_elements();
     // Keep when a 32-bit draw falls below keep * 2^32 (two draws per 64 random bits).
     let threshold = (keep * 4_294_967_296.0) as u64;
-    let mut v = Vec::with_capacity(n);
     let in_part = PART_MASKS.with(|m| {
         m.borrow_mut()
             .as_mut()
-            .map(|rng| fill_mask(rng, &mut v, n, threshold, scale))
-            .is_some()
+            .map(|rng| fill_mask(rng, n, threshold, scale))
     });
-    if !in_part {
+    let v = in_part.unwrap_or_else(|| {
         let mut guard = MASKS.lock().unwrap_or_else(|e| e.into_inner());
         let rng = guard.get_or_insert_with(|| Rng::new(0));
-        fill_mask(rng, &mut v, n, threshold, scale);
-    }
+        fill_mask(rng, n, threshold, scale)
+    });
     Tensor::from_data(TensorData::new(v, shape), &dev)
 }
 
@@ -247,6 +250,35 @@ mod tests {
         TransformerDecoderConfig, TransformerDecoderInput, TransformerEncoderConfig,
         TransformerEncoderInput,
     };
+
+    #[test]
+    fn mask_draws_match_one_draw_per_pair_by_hand() {
+        // The mask of n elements, drawn element by element: element i keeps when half i % 2
+        // (low first) of draw i / 2 falls below the threshold.
+        let threshold = (0.9 * 4_294_967_296.0) as u64;
+        for n in [0usize, 1, 2, 7, 64, 1001] {
+            let mut draws = Rng::new(42);
+            let bits: Vec<u64> = (0..n.div_ceil(2)).map(|_| draws.next_u64()).collect();
+            let expect: Vec<f32> = (0..n)
+                .map(|i| {
+                    let half = if i % 2 == 0 {
+                        bits[i / 2] & 0xffff_ffff
+                    } else {
+                        bits[i / 2] >> 32
+                    };
+                    if half < threshold { 1.25 } else { 0.0 }
+                })
+                .collect();
+            let mut rng = Rng::new(42);
+            assert_eq!(fill_mask(&mut rng, n, threshold, 1.25), expect, "n = {n}");
+            // The stream moved on by exactly the draws used.
+            assert_eq!(rng, draws, "n = {n}");
+        }
+        // About 90 % kept.
+        let m = fill_mask(&mut Rng::new(7), 100_000, threshold, 1.0);
+        let kept = m.iter().filter(|&&x| x == 1.0).count() as f64 / 1e5;
+        assert!((kept - 0.9).abs() < 0.01, "{kept}");
+    }
 
     fn inputs(dev: &Device) -> (Tensor<3>, Tensor<3>, Tensor<2, Bool>) {
         let x = Tensor::<3>::random([3, 7, 16], Distribution::Normal(0.0, 1.0), dev);

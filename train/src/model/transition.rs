@@ -37,7 +37,12 @@ impl TransitionModel {
         let d = cfg.model.d_model;
         let t = cfg.features.future_steps;
         Self {
-            backbone: Backbone::with_layers(cfg, cfg.model.transition_encoder_layers(), dev),
+            backbone: Backbone::with_options(
+                cfg,
+                cfg.model.transition_encoder_layers(),
+                cfg.model.agent_light,
+                dev,
+            ),
             head: Mlp::new(d, d, t * 3, dev),
             steps: t,
             dt: cfg.features.future_step_s as f32,
