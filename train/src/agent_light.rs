@@ -6,7 +6,8 @@
 //! (`docs/planner-diagnostics.md`, "floors built from the log"). This hands each agent the
 //! light of the nearest lit lane point ahead of it, aligned with its heading (in nuPlan the
 //! lights sit on lane connectors, which begin at the stop line), and whether any lane in the
-//! scene shows yellow (a conflicting movement's yellow precedes the waiting one's green).
+//! scene shows yellow (a conflicting movement's yellow precedes the waiting one's green), and how
+//! far ahead the nearest vehicle in its way stands (a queued car starts after its leader).
 //! Computed on the host from the batch, after the mirror augmentation (which mirrors agents
 //! and lanes alike, so the features are unchanged by it).
 
@@ -14,9 +15,11 @@ use carp_cache::Batch;
 use carp_cache::batch::{D_A, D_M, Dims};
 
 /// Channels per agent: green, yellow, red indicators of the light ahead (all 0 when none lies
-/// within reach), its distance along the heading over [`REACH_M`] (1 when none), and 1 when
-/// any lane point in the scene shows yellow.
-pub const CHANNELS: usize = 5;
+/// within reach), its distance along the heading over [`REACH_M`] (1 when none), 1 when any
+/// lane point in the scene shows yellow, and the distance to the nearest other agent or the ego
+/// ahead in the same band over [`REACH_M`] (1 when none): a queued car's light is its leader's
+/// to answer first.
+pub const CHANNELS: usize = 6;
 /// How far ahead along its heading a light may lie to govern an agent (metres).
 pub const REACH_M: f32 = 30.0;
 /// How far beside the agent's heading line the lane point may lie (metres): half a lane and a
@@ -57,13 +60,21 @@ pub fn agent_lights(batch: &Batch, d: &Dims) -> Vec<f32> {
                 }
             }
         }
-        for a in 0..n {
-            let f = &mut out[(s * n + a) * CHANNELS..(s * n + a + 1) * CHANNELS];
-            if !batch.agents_mask[(s * n + a) * h1 + h1 - 1] {
-                continue;
+        // Present positions of the agents and the ego (None where not valid at the present).
+        let present = |a: usize| -> Option<&[f32]> {
+            if a < n {
+                let o = ((s * n + a) * h1 + h1 - 1) * D_A;
+                batch.agents_mask[(s * n + a) * h1 + h1 - 1].then(|| &batch.agents[o..o + D_A])
+            } else {
+                let o = (s * h1 + h1 - 1) * D_A;
+                batch.ego_history_mask[s * h1 + h1 - 1].then(|| &batch.ego_history[o..o + D_A])
             }
-            let o = ((s * n + a) * h1 + h1 - 1) * D_A;
-            let ag = &batch.agents[o..o + D_A];
+        };
+        for a in 0..n {
+            let Some(ag) = present(a) else {
+                continue;
+            };
+            let f = &mut out[(s * n + a) * CHANNELS..(s * n + a + 1) * CHANNELS];
             let norm = (ag[2] * ag[2] + ag[3] * ag[3]).sqrt().max(1e-6);
             let (ux, uy) = (ag[2] / norm, ag[3] / norm);
             let mut best: Option<(f32, f32)> = None;
@@ -89,6 +100,18 @@ pub fn agent_lights(batch: &Batch, d: &Dims) -> Vec<f32> {
                 None => f[3] = 1.0,
             }
             f[4] = if yellow { 1.0 } else { 0.0 };
+            // The nearest other vehicle (agent or ego) ahead in the band, any heading.
+            let mut lead = REACH_M;
+            for other in (0..=n).filter(|&o| o != a) {
+                if let Some(q) = present(other) {
+                    let (rx, ry) = (q[0] - ag[0], q[1] - ag[1]);
+                    let along = rx * ux + ry * uy;
+                    if along > 0.0 && along < lead && (rx * uy - ry * ux).abs() <= LATERAL_M {
+                        lead = along;
+                    }
+                }
+            }
+            f[5] = lead / REACH_M;
         }
     }
     out
@@ -114,6 +137,8 @@ mod tests {
             agents_mask: vec![false; d.n * d.h1],
             map_lanes: vec![0.0; d.m * 3 * d.np * D_M],
             map_lanes_mask: vec![false; d.m],
+            ego_history: vec![0.0; d.h1 * D_A],
+            ego_history_mask: vec![false; d.h1],
             ..Default::default()
         };
         (bt, d)
@@ -151,9 +176,24 @@ mod tests {
         // Agent 2 at x = 25 heading -x (oncoming): lights behind it or opposed: none.
         agent(&mut bt, &d, 2, 25.0, 0.0, std::f32::consts::PI);
         let f = agent_lights(&bt, &d);
-        assert_eq!(&f[0..5], &[0.0, 0.0, 1.0, 10.0 / REACH_M, 0.0]);
-        assert_eq!(&f[5..10], &[1.0, 0.0, 0.0, 5.0 / REACH_M, 0.0]);
-        assert_eq!(&f[10..15], &[0.0, 0.0, 0.0, 1.0, 0.0]);
+        // Agent 0's nearest vehicle ahead is agent 1 (15 m); agent 1 has agent 2 10 m ahead
+        // (oncoming, in the band); agent 2 faces -x: agent 1 is 10 m ahead of it.
+        assert_eq!(
+            &f[0..6],
+            &[0.0, 0.0, 1.0, 10.0 / REACH_M, 0.0, 15.0 / REACH_M]
+        );
+        assert_eq!(
+            &f[6..12],
+            &[1.0, 0.0, 0.0, 5.0 / REACH_M, 0.0, 10.0 / REACH_M]
+        );
+        assert_eq!(&f[12..18], &[0.0, 0.0, 0.0, 1.0, 0.0, 10.0 / REACH_M]);
+        // The ego standing 4 m ahead of agent 0 is its nearest vehicle ahead.
+        let o = (d.h1 - 1) * D_A;
+        bt.ego_history[o..o + 4].copy_from_slice(&[4.0, 1.0, 1.0, 0.0]);
+        bt.ego_history_mask[d.h1 - 1] = true;
+        let f = agent_lights(&bt, &d);
+        assert_eq!(f[5], 4.0 / REACH_M);
+        assert_eq!(f[11], 10.0 / REACH_M);
     }
 
     #[test]
@@ -168,10 +208,12 @@ mod tests {
         // Agent 1 far behind: 40 m from the nearest point (beyond the 30 m reach).
         agent(&mut bt, &d, 1, -35.0, 2.0, 0.0);
         let f = agent_lights(&bt, &d);
-        assert_eq!(&f[0..5], &[0.0, 0.0, 1.0, 5.0 / REACH_M, 1.0]);
-        assert_eq!(&f[5..10], &[0.0, 0.0, 0.0, 1.0, 1.0]);
+        // Agent 1 (35 m behind, 2 m aside) is beyond reach of agent 0 and agent 0 is 35 m ahead
+        // of agent 1: neither has a vehicle ahead within reach.
+        assert_eq!(&f[0..6], &[0.0, 0.0, 1.0, 5.0 / REACH_M, 1.0, 1.0]);
+        assert_eq!(&f[6..12], &[0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
         // Agent 2 is not valid at the present: all zeros.
-        assert_eq!(&f[10..15], &[0.0; 5]);
+        assert_eq!(&f[12..18], &[0.0; 6]);
         // Unknown (3) and padded lanes do not count; without the yellow lane no scene cue.
         bt.map_lanes_mask[2] = false;
         for e in 0..2 {
@@ -180,6 +222,6 @@ mod tests {
             }
         }
         let f = agent_lights(&bt, &d);
-        assert_eq!(&f[0..5], &[0.0, 0.0, 0.0, 1.0, 0.0]);
+        assert_eq!(&f[0..6], &[0.0, 0.0, 0.0, 1.0, 0.0, 1.0]);
     }
 }
