@@ -76,6 +76,17 @@ pub struct ModelConfig {
     /// Not in the paper (`docs/planner-diagnostics.md`).
     #[serde(skip_serializing_if = "is_false")]
     pub agent_light: bool,
+    /// The transition model's predictions keep each follower behind its leader
+    /// ([`crate::leader_clamp`]): a post-process on the predictions every consumer sees (the
+    /// stage-1 loss reads the raw ones), so it may be switched on for a trained model. Not in
+    /// the paper (`docs/planner-diagnostics.md`).
+    #[serde(skip_serializing_if = "is_false")]
+    pub leader_clamp: bool,
+    /// The transition model's predicted vehicles are moved sideways onto the nearest agreeing
+    /// lane centre line ([`crate::lane_snap`]): a post-process like `leader_clamp` (applied
+    /// before it), so it may be switched on for a trained model. Not in the paper.
+    #[serde(skip_serializing_if = "is_false")]
+    pub lane_snap: bool,
 }
 
 fn is_false(b: &bool) -> bool {
@@ -114,6 +125,8 @@ impl Default for ModelConfig {
             log_std_max: 0.0,
             light_one_hot: false,
             agent_light: false,
+            leader_clamp: false,
+            lane_snap: false,
         }
     }
 }
@@ -543,6 +556,22 @@ mod tests {
         assert_ne!(c.hash_hex(), before);
         let back = TrainConfig::from_yaml(&c.to_yaml(), "t").unwrap();
         assert!(back.model.light_one_hot);
+    }
+
+    #[test]
+    fn leader_clamp_and_lane_snap_are_off_by_default_and_leave_old_hashes_alone() {
+        let mut c = TrainConfig::default();
+        assert!(!c.model.leader_clamp && !c.model.lane_snap);
+        let yaml = c.to_yaml();
+        assert!(!yaml.contains("leader_clamp") && !yaml.contains("lane_snap"));
+        let before = c.hash_hex();
+        c.model.leader_clamp = true;
+        let clamp = c.hash_hex();
+        assert_ne!(clamp, before);
+        c.model.lane_snap = true;
+        assert_ne!(c.hash_hex(), clamp);
+        let back = TrainConfig::from_yaml(&c.to_yaml(), "t").unwrap();
+        assert!(back.model.leader_clamp && back.model.lane_snap);
     }
 
     #[test]

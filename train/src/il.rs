@@ -126,9 +126,10 @@ pub fn frozen_predictions(
     batch_plain: &BatchTensors,
     dev: &Device,
 ) -> (Tensor<4>, Vec<f32>) {
-    let pred = planner.transition.valid().forward(batch_plain);
-    let dims = pred.dims();
-    let host = crate::tensors::to_vec(pred);
+    let tm = planner.transition.valid();
+    let host = tm.predict_host(batch_plain);
+    let [b, n, _, _] = batch_plain.agents.dims();
+    let dims = [b, n, tm.steps, 3];
     (
         Tensor::from_data(TensorData::new(host.clone(), dims), dev),
         host,

@@ -11,6 +11,8 @@ pub mod diagnostics;
 pub mod dist;
 pub mod error;
 pub mod il;
+pub mod lane_snap;
+pub mod leader_clamp;
 pub mod metrics;
 pub mod model;
 pub mod plan;

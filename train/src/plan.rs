@@ -2,8 +2,8 @@
 //! generator rolls every mode out with the action means, and the rule-augmented selector picks.
 
 use burn::module::Module;
-use burn::tensor::Device;
 use burn::tensor::activation::softmax;
+use burn::tensor::{Device, Tensor, TensorData};
 use carp_cache::{Batch, Dims};
 
 use crate::config::{ModeType, TrainConfig};
@@ -41,7 +41,7 @@ pub fn predict_agents(
 ) -> Result<Vec<f32>> {
     let d = Dims::from_config(&cfg.features);
     let bt = BatchTensors::from_batch(batch, &d, &dev.clone().without_autodiff())?;
-    Ok(to_vec(planner.valid().transition.forward(&bt)))
+    Ok(planner.valid().transition.predict_host(&bt))
 }
 
 /// Plans every sample of `batch` with `planner` (switched to inference mode) on `dev`.
@@ -55,8 +55,11 @@ pub fn plan(
     let d = Dims::from_config(&cfg.features);
     let bt = BatchTensors::from_batch(batch, &d, &dev.clone().without_autodiff())?;
     let p = planner.valid();
-    let pred = p.transition.forward(&bt);
-    let agents = to_vec(pred.clone());
+    let agents = p.transition.predict_host(&bt);
+    let pred = Tensor::<4>::from_data(
+        TensorData::new(agents.clone(), [batch.size, d.n, d.t, 3]),
+        &bt.agents.device(),
+    );
     let sel = p.selector.forward(&bt, None, None);
     let probs = to_vec(softmax(sel.logits, 1));
     let n_lat = if cfg.ablation.mode_type == ModeType::LonLat {
@@ -144,5 +147,46 @@ mod tests {
                 None => assert!(sel.safe.iter().all(|s| !s)),
             }
         }
+    }
+
+    #[test]
+    fn leader_clamp_reaches_every_consumer() {
+        let _g = testkit::rng_lock();
+        let mut cfg = crate::config::TrainConfig {
+            features: testkit::tiny_features(),
+            ..Default::default()
+        };
+        cfg.model.d_model = 16;
+        cfg.model.layers = 1;
+        cfg.model.heads = 2;
+        cfg.ablation.horizon = 4;
+        let dev = Device::flex();
+        let mut planner = Planner::new(&cfg, &dev);
+        let mut batch = testkit::synthetic_batch(&cfg.features, 1, 9);
+        let d = Dims::from_config(&cfg.features);
+        // The ego stands at the origin (4 m x 2 m); agent 0 comes from 20 m behind at 10 m/s.
+        let hs = cfg.features.history_step_s as f32;
+        for k in 0..d.h1 {
+            let e = k * carp_cache::batch::D_A;
+            batch.ego_history[e] = 0.0;
+            batch.ego_history[e + 4] = 0.0;
+            let tk = (k as f32 - (d.h1 - 1) as f32) * hs;
+            let a = k * carp_cache::batch::D_A;
+            batch.agents[a..a + 6].copy_from_slice(&[-20.0 + 10.0 * tk, 0.0, 1.0, 0.0, 10.0, 0.0]);
+        }
+        let x_of_agent0 = |p: &[f32]| (0..d.t).map(|k| p[k * 3]).fold(f32::MIN, f32::max);
+        let raw = predict_agents(&planner, &batch, &cfg, &dev).unwrap();
+        // Untrained, it predicts constant velocity: through the ego.
+        assert!(x_of_agent0(&raw) > 0.0);
+        planner.transition.leader_clamp = true;
+        let on = predict_agents(&planner, &batch, &cfg, &dev).unwrap();
+        // Capped 1 m behind the ego's rear bumper: 20 + 1.461 - 2 - 2 - 1 = 16.461 m ahead.
+        assert!((x_of_agent0(&on) - (-20.0 + 16.461)).abs() < 1e-3);
+        let out = plan(&planner, &batch, &cfg, &dev, &testkit::drivable).unwrap();
+        assert_eq!(out.agents, on);
+        let bt = BatchTensors::from_batch(&batch, &d, &dev.clone().without_autodiff()).unwrap();
+        let (tensor, host) = crate::il::frozen_predictions(&planner, &bt, &dev);
+        assert_eq!(host, on);
+        assert_eq!(to_vec(tensor), on);
     }
 }

@@ -29,6 +29,12 @@ pub struct TransitionModel {
     /// Seconds per future step (for the constant-velocity extrapolation).
     #[module(skip)]
     pub dt: f32,
+    /// Followers kept behind their leaders in [`Self::predict_host`] (`model.leader_clamp`).
+    #[module(skip)]
+    pub leader_clamp: bool,
+    /// Vehicles moved onto lane centre lines in [`Self::predict_host`] (`model.lane_snap`).
+    #[module(skip)]
+    pub lane_snap: bool,
 }
 
 impl TransitionModel {
@@ -46,6 +52,8 @@ impl TransitionModel {
             head: Mlp::new(d, d, t * 3, dev),
             steps: t,
             dt: cfg.features.future_step_s as f32,
+            leader_clamp: cfg.model.leader_clamp,
+            lane_snap: cfg.model.lane_snap,
         }
     }
 
@@ -102,6 +110,54 @@ impl TransitionModel {
         let x = cv_x + dx.clone() * c.clone() - dy.clone() * s.clone();
         let y = cv_y + dx * s + dy * c;
         Tensor::cat(vec![x, y, dh + h], 3)
+    }
+
+    /// [`Self::forward`] read back to the host, vehicles moved onto lane centre lines when
+    /// `model.lane_snap` ([`crate::lane_snap`]), then each follower kept behind its leader when
+    /// `model.leader_clamp` ([`crate::leader_clamp`]): the predictions every consumer sees (the
+    /// loss alone reads [`Self::forward`]).
+    pub fn predict_host(&self, bt: &BatchTensors) -> Vec<f32> {
+        let pred = self.forward(bt);
+        let [b, n, t, _] = pred.dims();
+        let mut host = crate::tensors::to_vec(pred);
+        if self.lane_snap {
+            let [_, m, np, _] = bt.lanes.dims();
+            let (agents, agents_valid) = (
+                crate::tensors::to_vec(bt.agents.clone()),
+                crate::tensors::to_vec(bt.agents_valid.clone()),
+            );
+            let (lanes, lanes_valid) = (
+                crate::tensors::to_vec(bt.lanes.clone()),
+                crate::tensors::to_vec(bt.lanes_point_valid.clone()),
+            );
+            let sc = crate::lane_snap::Scene {
+                agents: &agents,
+                agents_valid: &agents_valid,
+                lanes: &lanes,
+                lanes_valid: &lanes_valid,
+            };
+            let h1 = bt.agents.dims()[2];
+            crate::lane_snap::snap_to_lanes(sc, (b, n, h1, t, m, np), &mut host);
+        }
+        if self.leader_clamp {
+            let h1 = bt.agents.dims()[2];
+            let (agents, agents_valid) = (
+                crate::tensors::to_vec(bt.agents.clone()),
+                crate::tensors::to_vec(bt.agents_valid.clone()),
+            );
+            let (ego, ego_valid) = (
+                crate::tensors::to_vec(bt.ego_history.clone()),
+                crate::tensors::to_vec(bt.ego_history_valid.clone()),
+            );
+            let s0 = crate::leader_clamp::Present {
+                agents: &agents,
+                agents_valid: &agents_valid,
+                ego: &ego,
+                ego_valid: &ego_valid,
+            };
+            crate::leader_clamp::clamp_to_leaders(s0, (b, n, h1, t), self.dt, &mut host);
+        }
+        host
     }
 
     /// L1 on valid future steps: mean over valid (agent, step) of |dx| + |dy| + |dh|, the
