@@ -46,9 +46,11 @@ sed "s/^  stage: .*/  stage: il/" "$OUT/small.yaml" > "$OUT/small-il.yaml"
   --transition-steps "$STEPS"
 IL="$OUT/run-il/checkpoints/$(cat "$OUT/run-il/checkpoints/latest")"
 # The CPU recipe's RL settings (configs/train/cpu-rl.yaml), started from the IL planner (whose
-# transition model has small.yaml's one layer, not the recipe's two).
+# transition model has small.yaml's one layer, not the recipe's two, and whose model section has
+# none of the recipe's post-processes of the predictions: the demo keeps small.yaml's model).
 sed -e "s/^  max_steps: .*/  max_steps: $STEPS/" -e "s|^training:|training:\n  init_from: $IL|" \
-  -e "/^  transition_layers:/d" configs/train/cpu-rl.yaml > "$OUT/rl.yaml"
+  -e "/^  transition_layers:/d" -e "/^  leader_clamp:/d" -e "/^  lane_snap:/d" \
+  configs/train/cpu-rl.yaml > "$OUT/rl.yaml"
 "$CARP" train --config "$OUT/rl.yaml" --cache "$OUT/cache" --out "$OUT/run-rl"
 
 echo "== 7. eval: open loop (trained planners, validation log) and closed loop (expert, CV, IDM, IL and RL; learned planners at 1 Hz; CLS-NR, and the devkit OLS on the same scenarios)"

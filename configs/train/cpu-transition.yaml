@@ -12,6 +12,13 @@ model:
   transition_layers: 2
   heads: 4
   dropout: 0.1
+  # Post-processes of the transition model's predictions (docs/planner-diagnostics.md, "Followers
+  # kept behind their leaders"): every consumer (IL's frozen predictions, PPO's rewards, the rule
+  # selector) sees followers kept behind their leaders and vehicles moved onto their lanes. On since
+  # run8: over 252 held-out scenarios IL +0.056 and RL +0.038 CLS-NR against the same recipe without
+  # them, both significant (docs/cpu-recipe-results.md, "run8").
+  leader_clamp: true
+  lane_snap: true
 training:
   lanes: 2              # the step's loss parts on both cores (bit-identical on 1 or 2 threads)
   stage: transition
